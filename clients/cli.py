@@ -1,0 +1,222 @@
+"""The ``flexswim`` command line. Spec options are generated from the one schema (fmu.schema).
+
+Exit codes: 0 success, 1 a run that failed or did not converge, 2 bad input (one line on stderr).
+With --json, stdout holds exactly one JSON document; progress and logs go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from fmu.schema import (
+    Body,
+    Drag,
+    Fluid,
+    HeavePitchGait,
+    Numerics,
+    Spec,
+    WaveGait,
+    format_validation_error,
+)
+
+# Option -> (section, field). Sections and fields are the schema's; the option is the field name
+# with dashes. Fields shared by both gaits (frequency) map to the same option.
+_SECTIONS: list[tuple[str, type[BaseModel]]] = [
+    ("gait", WaveGait),
+    ("gait", HeavePitchGait),
+    ("body", Body),
+    ("fluid", Fluid),
+    ("drag", Drag),
+    ("numerics", Numerics),
+]
+
+
+class UsageError(Exception):
+    """Bad command-line input: reported in one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+        raise UsageError(message)
+
+
+def _describe(field) -> str:
+    extra = field.json_schema_extra or {}
+    unit = extra.get("unit")
+    bounds = []
+    for m in field.metadata:
+        for name, sym in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
+            if getattr(m, name, None) is not None:
+                bounds.append(f"{sym} {getattr(m, name)}")
+    parts = [field.description or ""]
+    if unit and unit != "1":
+        parts.append(f"[{unit}]")
+    if bounds:
+        parts.append(f"({', '.join(bounds)})")
+    parts.append(f"default {field.default}")
+    return " ".join(p for p in parts if p)
+
+
+def spec_options() -> dict[str, tuple[str, str, Any]]:
+    """{option: (section, field, FieldInfo)} for every schema field that is a plain value."""
+    out: dict[str, tuple[str, str, Any]] = {}
+    for section, model in _SECTIONS:
+        for name, field in model.model_fields.items():
+            if name == "type":
+                continue
+            opt = "--" + name.replace("_", "-")
+            out.setdefault(opt, (section, name, field))
+    return out
+
+
+def add_spec_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("simulation spec (SI units; defaults: the paper's turbulent setup)")
+    g.add_argument("--spec", type=Path, help="JSON file with a (partial) spec; options override it")
+    g.add_argument("--gait", choices=["wave", "heave_pitch"], help="gait type (default wave)")
+    g.add_argument(
+        "--towed-speed",
+        type=float,
+        metavar="U",
+        help="tow at this speed [m/s] instead of swimming free",
+    )
+    for opt, (_section, name, field) in spec_options().items():
+        ann = field.annotation
+        if ann is bool:
+            g.add_argument(
+                opt, action=argparse.BooleanOptionalAction, default=None, help=_describe(field)
+            )
+            continue
+        typ = int if ann is int else (str if name == "com" else float)
+        g.add_argument(opt, type=typ, default=None, metavar=name.upper(), help=_describe(field))
+
+
+def spec_from_args(args: argparse.Namespace) -> Spec:
+    """Merge --spec FILE and the options into one validated Spec (ValidationError if invalid)."""
+    data: dict[str, Any] = {}
+    if args.spec is not None:
+        try:
+            data = json.loads(args.spec.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UsageError(f"--spec {args.spec}: {exc}") from exc
+        if not isinstance(data, dict):
+            raise UsageError(f"--spec {args.spec}: expected a JSON object")
+    if args.gait is not None:
+        data.setdefault("gait", {})["type"] = args.gait
+    if args.towed_speed is not None:
+        data["motion"] = {"type": "towed", "speed": args.towed_speed}
+    gait_type = data.get("gait", {}).get("type", "wave")
+    gait_fields = (WaveGait if gait_type == "wave" else HeavePitchGait).model_fields
+    for opt, (section, name, _field) in spec_options().items():
+        value = getattr(args, opt[2:].replace("-", "_"))
+        if value is None:
+            continue
+        if section == "gait" and name not in gait_fields:
+            raise UsageError(f"{opt} does not apply to gait type '{gait_type}'")
+        data.setdefault(section, {})[name] = value
+    return Spec.model_validate(data)
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr, shown only for runs longer than a second."""
+
+    def __init__(self, stream=sys.stderr, delay: float = 1.0):
+        self.stream, self.delay, self.t0, self.shown = stream, delay, time.monotonic(), False
+
+    def __call__(self, fraction: float, message: str = "") -> None:
+        if time.monotonic() - self.t0 < self.delay:
+            return
+        self.shown = True
+        n = int(30 * min(max(fraction, 0.0), 1.0))
+        self.stream.write(
+            f"\r[{'#' * n}{'.' * (30 - n)}] {100 * fraction:5.1f}% {message[:40]:40s}"
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from fmu.steady import run
+
+    spec = spec_from_args(args)
+    bar = ProgressBar()
+    result = run(spec, progress=bar)
+    bar.close()
+    if args.plot is not None:
+        from fmu.plots import plot_run
+
+        plot_run(result, args.plot)
+    if args.json:
+        sys.stdout.write(json.dumps(result, allow_nan=False, default=_json_default) + "\n")
+    else:
+        _print_table(result)
+    return 0 if result["converged"] else 1
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _print_table(result: dict) -> None:
+    keys = [
+        "St",
+        "Re",
+        "Sw",
+        "A_star",
+        "U",
+        "thrust",
+        "drag",
+        "thrust_coefficient",
+        "lift_coefficient_amplitude",
+        "periods",
+        "converged",
+        "residual",
+        "failure",
+    ]
+    for k in keys:
+        if k in result:
+            v = result[k]
+            print(f"{k:28s} {v:.6g}" if isinstance(v, float) else f"{k:28s} {v}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="flexswim", description="Self-propelled flexible swimmer (2D panel method).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("simulate", help="run one case to steady state")
+    add_spec_options(s)
+    s.add_argument("--json", action="store_true", help="print the result as one JSON document")
+    s.add_argument(
+        "--plot", type=Path, metavar="FILE.png", help="draw the speed transient and wake"
+    )
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except UsageError as exc:
+        print(f"flexswim: error: {exc}", file=sys.stderr)
+        return 2
+    except ValidationError as exc:
+        print(f"flexswim: invalid spec: {format_validation_error(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexswim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

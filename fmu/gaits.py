@@ -1,0 +1,163 @@
+"""Body kinematics: where the spine nodes are, and how fast they move, relative to the reference point.
+
+Frame: x is the swimming direction (the head leads, at larger x), y is lateral, yaw is fixed.
+Arc length s runs from the head (s = 0) to the tail (s = L); node j sits at s_j = j L / N.
+
+A gait is a small object with one method, ``shape(theta, omega)``, returning the node positions
+(x, y) and velocities (u, v) relative to the reference point, in metres and m/s. ``theta`` is the
+beat phase (radians, integrated from the frequency by the caller so a frequency change keeps the
+shape continuous) and ``omega = d theta / dt``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Gauss-Legendre nodes on [0, 1]: the spine integrals are smooth, 8 points per panel reach round-off.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+_GL_X = 0.5 * (_GL_X + 1.0)
+_GL_W = 0.5 * _GL_W
+
+
+class GaitError(ValueError):
+    """A gait that cannot be realised by an inextensible spine (|dy/ds| >= 1 somewhere)."""
+
+
+@dataclass(frozen=True)
+class TravellingWave:
+    """y(s,t) = 0.5 A (s/L + eps)/(1 + eps) sin(2 pi s / lambda - theta), inextensible spine.
+
+    The axial coordinate follows dx/ds = -sqrt(1 - (dy/ds)^2), so the spine's arc length is L at
+    every phase (integrated with 8-point Gauss-Legendre per panel, exact to round-off).
+    ``com`` picks the reference point: ``"midpoint"`` (spine point s = L/2, the paper's choice) or
+    ``"centroid"`` (the arc-length mean of the spine, the centre of mass of a uniform body).
+    """
+
+    length: float
+    amplitude: float
+    wavelength: float
+    epsilon: float
+    panels: int
+    com: str = "midpoint"
+
+    def __post_init__(self) -> None:
+        slope = self.max_slope()
+        if slope >= 1.0:
+            raise GaitError(
+                f"amplitude {self.amplitude} m with wavelength {self.wavelength} m needs a spine slope "
+                f"|dy/ds| = {slope:.3f}; an inextensible spine allows < 1"
+            )
+        if self.com not in ("midpoint", "centroid"):
+            raise GaitError(f"com must be 'midpoint' or 'centroid', got {self.com!r}")
+
+    def max_slope(self) -> float:
+        """Largest |dy/ds| over body and phase: it is reached at the tail."""
+        B = 0.5 * self.amplitude / (1.0 + self.epsilon)
+        k = 2.0 * math.pi / self.wavelength
+        return B * math.hypot(1.0 / self.length, (1.0 + self.epsilon) * k)
+
+    def _slope(self, s: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """dy/ds and its theta-derivative at arc lengths s."""
+        L, eps = self.length, self.epsilon
+        B = 0.5 * self.amplitude / (1.0 + eps)
+        k = 2.0 * math.pi / self.wavelength
+        ph = k * s - theta
+        env = s / L + eps
+        dy = B * (np.sin(ph) / L + env * k * np.cos(ph))
+        dy_dth = B * (-np.cos(ph) / L + env * k * np.sin(ph))
+        return dy, dy_dth
+
+    def lateral(self, s: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """y(s) and dy/dtheta at arc lengths s."""
+        L, eps = self.length, self.epsilon
+        B = 0.5 * self.amplitude / (1.0 + eps)
+        ph = 2.0 * math.pi * s / self.wavelength - theta
+        env = s / L + eps
+        return B * env * np.sin(ph), -B * env * np.cos(ph)
+
+    def axial(
+        self, s_nodes: np.ndarray, theta: float
+    ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """x(s_j) - x(0) and its theta-derivative at the nodes, plus their arc-length means.
+
+        x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds';  d/dtheta of it = int_0^s y' y'_theta / sqrt(1 - y'^2).
+        The mean uses int_0^L (x(s) - x(0)) ds = -int_0^L (L - s) sqrt(1 - y'^2) ds.
+        """
+        a, b = s_nodes[:-1], s_nodes[1:]
+        h = (b - a)[:, None]
+        sq = a[:, None] + h * _GL_X[None, :]
+        dy, dy_dth = self._slope(sq, theta)
+        c = np.sqrt(1.0 - dy * dy)
+        w = h * _GL_W[None, :]
+        dx = -(c * w).sum(axis=1)
+        dx_dth = (dy * dy_dth / c * w).sum(axis=1)
+        x = np.concatenate(([0.0], np.cumsum(dx)))
+        x_th = np.concatenate(([0.0], np.cumsum(dx_dth)))
+        L = self.length
+        x_mean = -((L - sq) * c * w).sum() / L
+        x_th_mean = ((L - sq) * dy * dy_dth / c * w).sum() / L
+        return x, x_th, x_mean, x_th_mean
+
+    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, ...]:
+        L, N = self.length, self.panels
+        s = np.linspace(0.0, L, N + 1)
+        if self.com == "midpoint":
+            # Integrate on a grid holding s = L/2 as well, then read the reference there.
+            grid = np.union1d(s, [0.5 * L])
+            x_all, xth_all, _, _ = self.axial(grid, theta)
+            i_mid = int(np.searchsorted(grid, 0.5 * L))
+            idx = np.searchsorted(grid, s)
+            x, x_th = x_all[idx] - x_all[i_mid], xth_all[idx] - xth_all[i_mid]
+            y, y_th = self.lateral(s, theta)
+            y_ref, yth_ref = self.lateral(np.array([0.5 * L]), theta)
+            y, y_th = y - y_ref[0], y_th - yth_ref[0]
+        else:
+            x, x_th, x_mean, xth_mean = self.axial(s, theta)
+            x, x_th = x - x_mean, x_th - xth_mean
+            y, y_th = self.lateral(s, theta)
+            y_mean, yth_mean = self._lateral_mean(theta)
+            y, y_th = y - y_mean, y_th - yth_mean
+        return x, y, omega * x_th, omega * y_th
+
+    def _lateral_mean(self, theta: float) -> tuple[float, float]:
+        L = self.length
+        s = (np.arange(self.panels)[:, None] + _GL_X[None, :]) * (L / self.panels)
+        w = np.broadcast_to(_GL_W * (1.0 / self.panels), s.shape)
+        y, y_th = self.lateral(s, theta)
+        return float((y * w).sum()), float((y_th * w).sum())
+
+
+@dataclass(frozen=True)
+class RigidPlate:
+    """Rigid flat plate heaving and pitching about a pivot.
+
+    h(t) = heave sin(theta), pitch(t) = incidence + pitch sin(theta + phase), angles in radians,
+    nose-up positive (the head, at +x, rises). The pivot sits ``pivot`` chords behind the head and is
+    the reference point's lateral offset: the plate's reference point is the pivot's mean position.
+    ``incidence`` (a constant angle of attack) serves the steady and Wagner checks.
+    """
+
+    length: float
+    heave: float
+    pitch: float
+    phase: float
+    pivot: float
+    panels: int
+    incidence: float = 0.0
+
+    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, ...]:
+        L, N = self.length, self.panels
+        xi = (self.pivot - np.linspace(0.0, 1.0, N + 1)) * L  # chord coordinate, head positive
+        h = self.heave * math.sin(theta)
+        h_dot = self.heave * math.cos(theta) * omega
+        a = self.incidence + self.pitch * math.sin(theta + self.phase)
+        a_dot = self.pitch * math.cos(theta + self.phase) * omega
+        ca, sa = math.cos(a), math.sin(a)
+        x = xi * ca
+        y = h + xi * sa
+        u = -xi * sa * a_dot
+        v = h_dot + xi * ca * a_dot
+        return x, y, u, v

@@ -1,0 +1,369 @@
+"""The one parameter schema of a flexswim simulation (SI units).
+
+Every field is defaulted to the paper's turbulent-regime setup (L = 1 m, M = 100 kg/m, f = 1 Hz,
+A* = 0.2, no parasitic drag). The REST bodies, the FMU's model description and the CLI options are
+generated from these models; nothing re-declares them.
+
+Bounds that involve two fields (A* = amplitude / length, heave / chord) are checked on the whole
+spec by :class:`Spec`. Every error names the field, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import json
+from typing import Annotated, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Tag,
+    Field,
+    field_validator,
+    model_validator,
+)
+
+MAX_A_STAR = 0.5
+MAX_HEAVE_OVER_CHORD = 0.5
+MAX_SLOPE = 0.99  # |dy/ds| of the wave; x' = -sqrt(1 - y'^2) must stay real and non-degenerate
+
+
+class _Model(BaseModel):
+    # Strict floats refuse booleans and strings; ints are still accepted where a float is asked.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+
+
+def _not_bool(x: object) -> object:
+    # pydantic's lax mode would read true as 1.0; a physical quantity is never a boolean.
+    if isinstance(x, bool):
+        raise ValueError("must be a number, not a boolean")
+    return x
+
+
+Real = Annotated[float, BeforeValidator(_not_bool)]
+
+
+class WaveGait(_Model):
+    """Travelling wave y(s,t) = 0.5 A (s/L + eps)/(1 + eps) sin(2 pi s / lambda - theta(t))."""
+
+    type: Literal["wave"] = "wave"
+    amplitude: Real = Field(
+        0.2,
+        ge=0.0,
+        le=5.0,
+        description="tail-beat amplitude A, peak to peak",
+        json_schema_extra={"unit": "m"},
+    )
+    frequency: Real = Field(
+        1.0, gt=0.0, le=100.0, description="beat frequency f", json_schema_extra={"unit": "Hz"}
+    )
+    wavelength: Real | None = Field(
+        None,
+        gt=0.0,
+        le=100.0,
+        description="wavelength lambda; null means one body length",
+        json_schema_extra={"unit": "m"},
+    )
+    epsilon: Real = Field(
+        0.25,
+        ge=0.0,
+        le=10.0,
+        description="head amplitude offset eps of the envelope",
+        json_schema_extra={"unit": "1"},
+    )
+
+
+class HeavePitchGait(_Model):
+    """Rigid flat plate: h(t) = h0 sin(omega t), pitch(t) = p0 sin(omega t + phase), nose-up positive."""
+
+    type: Literal["heave_pitch"] = "heave_pitch"
+    heave: Real = Field(
+        0.01,
+        ge=0.0,
+        le=5.0,
+        description="heave amplitude h0 of the pivot",
+        json_schema_extra={"unit": "m"},
+    )
+    pitch: Real = Field(
+        0.0,
+        ge=0.0,
+        le=30.0,
+        description="pitch amplitude p0, nose-up positive",
+        json_schema_extra={"unit": "deg"},
+    )
+    phase: Real = Field(
+        90.0,
+        ge=-360.0,
+        le=360.0,
+        description="phase by which pitch leads heave",
+        json_schema_extra={"unit": "deg"},
+    )
+    pivot: Real = Field(
+        0.25,
+        ge=0.0,
+        le=1.0,
+        description="pivot position, fraction of chord from the leading edge",
+        json_schema_extra={"unit": "1"},
+    )
+    frequency: Real = Field(
+        1.0,
+        gt=0.0,
+        le=100.0,
+        description="oscillation frequency f",
+        json_schema_extra={"unit": "Hz"},
+    )
+
+
+def _tag(default: str):
+    # A body without "type" means the default variant (the paper's wave, free swimming).
+    def pick(v: object) -> str:
+        if isinstance(v, dict):
+            return v.get("type", default)
+        return getattr(v, "type", default)
+
+    return Discriminator(pick)
+
+
+Gait = Annotated[
+    Annotated[WaveGait, Tag("wave")] | Annotated[HeavePitchGait, Tag("heave_pitch")], _tag("wave")
+]
+
+
+class Body(_Model):
+    length: Real = Field(
+        1.0,
+        gt=0.0,
+        le=100.0,
+        description="body length L (chord of a plate)",
+        json_schema_extra={"unit": "m"},
+    )
+    mass: Real = Field(
+        100.0,
+        gt=0.0,
+        le=1e7,
+        description="mass per unit span M",
+        json_schema_extra={"unit": "kg/m"},
+    )
+    com: Literal["midpoint", "centroid"] = Field(
+        "midpoint",
+        description="reference point moved by Newton's law: spine point s = L/2 (paper) or the centroid",
+    )
+
+
+class Fluid(_Model):
+    density: Real = Field(
+        1000.0, gt=0.0, le=1e5, description="fluid density rho", json_schema_extra={"unit": "kg/m3"}
+    )
+    viscosity: Real = Field(
+        1e-6,
+        gt=0.0,
+        le=1.0,
+        description="kinematic viscosity nu",
+        json_schema_extra={"unit": "m2/s"},
+    )
+
+
+class Drag(_Model):
+    cp: Real = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="pressure drag coefficient C_P",
+        json_schema_extra={"unit": "1"},
+    )
+    alpha: Real = Field(
+        0.0,
+        ge=0.0,
+        le=100.0,
+        description="skin-friction factor (1 = Blasius plate)",
+        json_schema_extra={"unit": "1"},
+    )
+
+
+class FreeMotion(_Model):
+    type: Literal["free"] = "free"
+
+
+class TowedMotion(_Model):
+    type: Literal["towed"] = "towed"
+    speed: Real = Field(
+        1.0,
+        ge=0.0,
+        le=1000.0,
+        description="prescribed forward speed of the reference point",
+        json_schema_extra={"unit": "m/s"},
+    )
+
+
+Motion = Annotated[
+    Annotated[FreeMotion, Tag("free")] | Annotated[TowedMotion, Tag("towed")], _tag("free")
+]
+
+
+class Numerics(_Model):
+    panels: int = Field(20, ge=4, le=400, description="number of doublet panels on the spine")
+    steps_per_period: int = Field(
+        40, ge=8, le=2000, description="time steps per beat period (dt = T / steps_per_period)"
+    )
+    wake_cutoff: Real = Field(
+        10.0,
+        gt=0.0,
+        le=1e4,
+        description="wake vortices more than this many body lengths behind the tail are frozen",
+        json_schema_extra={"unit": "1"},
+    )
+    max_periods: int = Field(500, ge=1, le=100000, description="longest run, in beat periods")
+    tolerance: Real = Field(
+        1e-3,
+        gt=0.0,
+        le=1.0,
+        description="relative change of period-mean speed that counts as steady",
+    )
+    leading_edge_suction: bool = Field(
+        False, description="add the leading-edge suction force (not in the paper's force)"
+    )
+    vortex_core: Real = Field(
+        0.02,
+        gt=0.0,
+        le=1.0,
+        description="Krasny desingularisation radius of wake vortices, in body lengths",
+        json_schema_extra={"unit": "1"},
+    )
+
+    @field_validator("panels", "steps_per_period", "max_periods", mode="before")
+    @classmethod
+    def _integral(cls, v: object) -> object:
+        # JSON clients send 40.0 for 40; accept integral floats, refuse 40.5 and booleans.
+        if isinstance(v, bool):
+            raise ValueError("must be an integer, not a boolean")
+        if isinstance(v, float) and v.is_integer():
+            return int(v)
+        return v
+
+
+class Spec(_Model):
+    """A whole simulation: gait, body, fluid, drag, motion and numerics."""
+
+    gait: Gait = Field(default_factory=WaveGait)
+    body: Body = Field(default_factory=Body)
+    fluid: Fluid = Field(default_factory=Fluid)
+    drag: Drag = Field(default_factory=Drag)
+    motion: Motion = Field(default_factory=FreeMotion)
+    numerics: Numerics = Field(default_factory=Numerics)
+
+    @model_validator(mode="after")
+    def _relative_bounds(self) -> Spec:
+        L = self.body.length
+        if self.gait.type == "wave":
+            a_star = self.gait.amplitude / L
+            if a_star > MAX_A_STAR:
+                raise ValueError(
+                    f"gait.amplitude = {self.gait.amplitude} m gives A* = amplitude/length = {a_star:.4g}; "
+                    f"allowed range is 0 <= A* <= {MAX_A_STAR} (amplitude <= {MAX_A_STAR * L:g} m)"
+                )
+            lam = self.gait.wavelength if self.gait.wavelength is not None else L
+            eps = self.gait.epsilon
+            # The tail's largest slope |dy/ds|; an inextensible spine needs it below 1.
+            per_amp = 0.5 / (1 + eps) * math.hypot(1 / L, (1 + eps) * 2 * math.pi / lam)
+            if self.gait.amplitude * per_amp >= MAX_SLOPE:
+                raise ValueError(
+                    f"gait.amplitude = {self.gait.amplitude} m makes the spine slope |dy/ds| reach "
+                    f"{self.gait.amplitude * per_amp:.3g} at the tail (wavelength {lam:g} m, epsilon "
+                    f"{eps:g}); an inextensible spine needs amplitude < {MAX_SLOPE / per_amp:.4g} m"
+                )
+        else:
+            ratio = self.gait.heave / L
+            if ratio > MAX_HEAVE_OVER_CHORD:
+                raise ValueError(
+                    f"gait.heave = {self.gait.heave} m gives heave/chord = {ratio:.4g}; "
+                    f"allowed range is 0 <= heave/chord <= {MAX_HEAVE_OVER_CHORD}"
+                )
+        return self
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.gait.frequency
+
+    @property
+    def dt(self) -> float:
+        return self.period / self.numerics.steps_per_period
+
+    def canonical_json(self) -> str:
+        """JSON with defaults filled and keys sorted: the identity of a simulation."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def content_hash(self, version: str) -> str:
+        return hashlib.sha256(f"{version}\n{self.canonical_json()}".encode()).hexdigest()
+
+
+_TAGS = {"wave", "heave_pitch", "free", "towed"}
+
+
+def _field_info(loc: tuple) -> object | None:
+    """The pydantic FieldInfo a validation-error location points at, if it is a Spec field."""
+    model: type[BaseModel] | None = Spec
+    info = None
+    for part in loc:
+        if not isinstance(part, str):
+            return None
+        if part in _TAGS:
+            model = {
+                "wave": WaveGait,
+                "heave_pitch": HeavePitchGait,
+                "free": FreeMotion,
+                "towed": TowedMotion,
+            }[part]
+            continue
+        if model is None:
+            return None
+        info = model.model_fields.get(part)
+        if info is None:
+            return None
+        ann = info.annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+    return info
+
+
+def allowed_range(info) -> str | None:
+    """'a <= x <= b' style range of a field, from its bounds."""
+    lo = hi = None
+    for m in getattr(info, "metadata", []):
+        if getattr(m, "ge", None) is not None:
+            lo = f"{m.ge:g} <="
+        if getattr(m, "gt", None) is not None:
+            lo = f"{m.gt:g} <"
+        if getattr(m, "le", None) is not None:
+            hi = f"<= {m.le:g}"
+        if getattr(m, "lt", None) is not None:
+            hi = f"< {m.lt:g}"
+    if lo is None and hi is None:
+        return None
+    return " ".join(p for p in (lo, "value", hi) if p)
+
+
+def format_validation_error(exc: Exception) -> str:
+    """One line: 'field: message (got value; allowed range)' per problem, joined by '; '."""
+    from pydantic import ValidationError
+
+    if not isinstance(exc, ValidationError):
+        return str(exc)
+    parts = []
+    for err in exc.errors():
+        loc = tuple(err["loc"])
+        name = ".".join(str(p) for p in loc if p not in _TAGS and not isinstance(p, int))
+        msg = err["msg"].removeprefix("Value error, ")
+        if not name:  # a whole-spec check: its message names the field itself
+            parts.append(msg)
+            continue
+        extra = []
+        value = err.get("input")
+        if isinstance(value, (int, float, str, bool)) or value is None:
+            extra.append(f"got {value!r}")
+        rng = allowed_range(_field_info(loc))
+        if rng:
+            extra.append(f"allowed range {rng}")
+        parts.append(f"{name}: {msg}" + (f" ({'; '.join(extra)})" if extra else ""))
+    return "; ".join(parts)

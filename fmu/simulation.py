@@ -1,0 +1,192 @@
+"""The step interface: one object holding the whole state of a swimmer, advanced a step at a time.
+
+``Simulation(spec)`` builds the gait and the flow; ``step()`` advances by the solver's own time step
+dt = 1 / (f0 * steps_per_period) (f0: the frequency at the start), ``advance(duration)`` by any
+duration (the last step is shortened so the time lands exactly). The steady-state runner, the FMU
+and the service all drive this object. Gait inputs and drag coefficients may be changed between
+steps with :meth:`set_inputs`; the beat phase is integrated from the frequency, so the shape stays
+continuous when the frequency changes.
+
+Status: ``"ready"`` before the first step, ``"running"`` after, ``"failed"`` once the state became
+non-finite (``failure`` says why); a failed simulation refuses to step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .gaits import RigidPlate, TravellingWave
+from .panel import BodyState, FlowSolution, VortexFlow
+from .schema import Spec
+
+RECORD_FIELDS = (
+    "t",  # s
+    "theta",  # beat phase, rad
+    "x",  # reference point, m
+    "y",
+    "U",  # reference point velocity, m/s
+    "V",
+    "thrust",  # hydrodynamic force along +x (pressure, plus suction if selected), N/m
+    "lateral_force",  # hydrodynamic force along +y, N/m
+    "pressure_x",  # normal panel forces only
+    "pressure_y",
+    "impulse_x",  # vortex-impulse force (total, suction included)
+    "impulse_y",
+    "suction_x",
+    "suction_y",
+    "drag",  # parasitic drag magnitude, N/m (opposes forward motion)
+    "bound_circulation",  # m^2/s
+    "total_circulation",  # bound + wake, zero by Kelvin
+)
+
+
+class SimulationFailed(RuntimeError):
+    """The state became non-finite; the simulation cannot go on."""
+
+
+def make_gait(spec: Spec) -> TravellingWave | RigidPlate:
+    g, L, N = spec.gait, spec.body.length, spec.numerics.panels
+    if g.type == "wave":
+        lam = g.wavelength if g.wavelength is not None else L
+        return TravellingWave(L, g.amplitude, lam, g.epsilon, N, spec.body.com)
+    return RigidPlate(L, g.heave, math.radians(g.pitch), math.radians(g.phase), g.pivot, N)
+
+
+@dataclass
+class Inputs:
+    """What a co-simulation master may change between steps."""
+
+    amplitude: float
+    frequency: float
+    cp: float
+    alpha: float
+
+
+class Simulation:
+    """A swimmer (free or towed) in a 2D inviscid fluid; see the module docstring."""
+
+    def __init__(self, spec: Spec, initial_speed: float | None = None):
+        self.spec = spec
+        L = spec.body.length
+        self.gait = make_gait(spec)
+        self.flow = VortexFlow(
+            L, spec.fluid.density, spec.numerics.vortex_core * L, spec.numerics.wake_cutoff * L
+        )
+        self.dt = spec.dt
+        amp = spec.gait.amplitude if spec.gait.type == "wave" else spec.gait.heave
+        self.inputs = Inputs(amp, spec.gait.frequency, spec.drag.cp, spec.drag.alpha)
+        self.towed = spec.motion.type == "towed"
+        u0 = spec.motion.speed if self.towed else (initial_speed or 0.0)
+        self.t = 0.0
+        self.theta = 0.0
+        self.position = np.zeros(2)
+        self.velocity = np.array([u0, 0.0])
+        self.status = "ready"
+        self.failure: str | None = None
+        self.steps = 0
+        self._rec: dict[str, list[float]] = {k: [] for k in RECORD_FIELDS}
+        self.solution: FlowSolution | None = None
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def set_inputs(self, **changes: float) -> None:
+        """Change amplitude (m), frequency (Hz), cp or alpha from the next step on."""
+        unknown = set(changes) - {"amplitude", "frequency", "cp", "alpha"}
+        if unknown:
+            raise KeyError(
+                f"unknown inputs {sorted(unknown)}; allowed: amplitude, frequency, cp, alpha"
+            )
+        self.inputs = replace(self.inputs, **changes)
+        if "amplitude" in changes:
+            field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
+            self.gait = replace(self.gait, **{field: changes["amplitude"]})
+
+    @property
+    def omega(self) -> float:
+        return 2.0 * math.pi * self.inputs.frequency
+
+    # -- kinematics -----------------------------------------------------------------------------
+    def body_state(self, theta: float, position: np.ndarray, velocity: np.ndarray) -> BodyState:
+        x, y, u, v = self.gait.shape(theta, self.omega)
+        return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1])
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def step(self, dt: float | None = None) -> None:
+        """Advance by dt (default: the solver's own step)."""
+        if self.status == "failed":
+            raise SimulationFailed(self.failure)
+        if self.status == "ready":
+            self._start()
+        h = self.dt if dt is None else dt
+        theta = self.theta + self.omega * h
+        t = self.t + h
+        if self.towed:
+            velocity = self.velocity
+            position = self.position + h * velocity
+            self.flow.convect_wake(h)
+            body = self.body_state(theta, position, velocity)
+            sol = self.flow.solve(body, t)
+        else:
+            raise NotImplementedError("free swimming comes with the Newton coupling")
+        self._accept(t, theta, position, velocity, body, sol)
+
+    def advance(self, duration: float) -> None:
+        """Advance by ``duration`` seconds in solver steps, the last one shortened to land exactly."""
+        end = self.t + duration
+        while end - self.t > 1e-9 * self.dt:
+            self.step(min(self.dt, end - self.t))
+
+    def _start(self) -> None:
+        body = self.body_state(self.theta, self.position, self.velocity)
+        sol = self.flow.start(body, self.t)
+        self.status = "running"
+        self.solution = sol
+        self._record(sol)
+
+    def _accept(self, t, theta, position, velocity, body, sol) -> None:
+        if not (np.all(np.isfinite(sol.gamma)) and np.all(np.isfinite(sol.force_pressure))):
+            self.status = "failed"
+            self.failure = f"non-finite flow solution at t = {t:.6g} s (step {self.steps + 1})"
+            raise SimulationFailed(self.failure)
+        self.flow.commit(body, sol)
+        self.t, self.theta, self.position, self.velocity = t, theta, position, velocity
+        self.solution = sol
+        self.steps += 1
+        self._record(sol)
+
+    def hydrodynamic_force(self, sol: FlowSolution) -> np.ndarray:
+        f = sol.force_pressure
+        if self.spec.numerics.leading_edge_suction:
+            f = f + sol.suction
+        return f
+
+    def _record(self, sol: FlowSolution) -> None:
+        f = self.hydrodynamic_force(sol)
+        r = self._rec
+        values = (
+            self.t,
+            self.theta,
+            self.position[0],
+            self.position[1],
+            self.velocity[0],
+            self.velocity[1],
+            f[0],
+            f[1],
+            sol.force_pressure[0],
+            sol.force_pressure[1],
+            sol.force_impulse[0],
+            sol.force_impulse[1],
+            sol.suction[0],
+            sol.suction[1],
+            0.0,
+            sol.bound_circulation,
+            self.flow.total_circulation() if self.steps else sol.gamma.sum(),
+        )
+        for k, v in zip(RECORD_FIELDS, values, strict=True):
+            r[k].append(float(v))
+
+    def records(self) -> dict[str, np.ndarray]:
+        """Time series of every recorded quantity (see RECORD_FIELDS), one entry per step."""
+        return {k: np.asarray(v) for k, v in self._rec.items()}

@@ -1,0 +1,86 @@
+"""Exact results of linear thin-aerofoil theory, for the checks of the panel method.
+
+Flat plate of chord c, semichord b = c/2, forward speed U, reduced frequency k = omega b / U.
+Sign conventions are the project's: the plate swims toward +x, heave y is positive up, pitch is
+nose-up positive, lift is the force along +y. Harmonic quantities are complex amplitudes X with
+x(t) = Im(X exp(i omega t)), so heave h0 sin(omega t) has amplitude h0 and a pitch leading it by
+phi has amplitude p0 exp(i phi).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import quad
+from scipy.special import hankel2, iv, kv
+
+
+def theodorsen(k: float) -> complex:
+    """Theodorsen's function C(k) = H1(k) / (H1(k) + i H0(k)), Hankel functions of the 2nd kind."""
+    h1, h0 = hankel2(1, k), hankel2(0, k)
+    return complex(h1 / (h1 + 1j * h0))
+
+
+def theodorsen_lift(
+    k: float, speed: float, chord: float, density: float, heave: float, pitch: complex, pivot: float
+) -> complex:
+    """Complex lift amplitude (N/m) of a plate heaving h0 sin(wt) and pitching Im(pitch e^{iwt}).
+
+    Theodorsen (h positive down, pivot a semichords aft of mid-chord, a = 2 pivot - 1 for a pivot
+    given as a chord fraction from the leading edge):
+        L = pi rho b^2 (h'' + U a' - b a a'') + 2 pi rho U b C(k) [h' + U a + b (1/2 - a) a'].
+    Our heave is positive up, so h_Theodorsen = -y.
+    """
+    b = 0.5 * chord
+    w = 2.0 * k * speed / chord
+    a = 2.0 * pivot - 1.0
+    y = complex(heave)
+    al = complex(pitch)
+    h, hd, hdd = -y, -1j * w * y, w * w * y
+    ad, add = 1j * w * al, -w * w * al
+    non_circ = math.pi * density * b * b * (hdd + speed * ad - b * a * add)
+    circ = (
+        2.0 * math.pi * density * speed * b * theodorsen(k) * (hd + speed * al + b * (0.5 - a) * ad)
+    )
+    del h
+    return complex(non_circ + circ)
+
+
+def garrick_heave_thrust_coefficient(k: float, heave_over_semichord: float) -> float:
+    """Garrick: mean thrust coefficient (on 0.5 rho U^2 c, suction included) of pure heave.
+
+    C_T = pi k^2 (h0/b)^2 (F^2 + G^2), C(k) = F + i G.
+    """
+    c = theodorsen(k)
+    return math.pi * k * k * heave_over_semichord**2 * (c.real**2 + c.imag**2)
+
+
+def wagner(s: float | np.ndarray) -> float | np.ndarray:
+    """Wagner's function phi(s), s = 2 U t / c (exact, from its Laplace-integral representation).
+
+    phi(s) = 1 - int_0^inf exp(-x s) / (x^2 [(K1 - K0)^2 + pi^2 (I1 + I0)^2]) dx.
+    """
+
+    def density(x: float) -> float:
+        k0, k1, i0, i1 = kv(0, x), kv(1, x), iv(0, x), iv(1, x)
+        return 1.0 / (x * x * ((k1 - k0) ** 2 + math.pi**2 * (i1 + i0) ** 2))
+
+    def one(si: float) -> float:
+        # The integrand's exp(x) growth of I0, I1 makes it underflow harmlessly beyond x ~ 50.
+        val, _ = quad(lambda x: math.exp(-x * si) * density(x), 0.0, 60.0, limit=400)
+        return 1.0 - val
+
+    if np.ndim(s) == 0:
+        return one(float(s))
+    return np.array([one(float(si)) for si in np.ravel(s)]).reshape(np.shape(s))
+
+
+def wagner_jones(s: float | np.ndarray) -> float | np.ndarray:
+    """R. T. Jones's fit to Wagner's function: 1 - 0.165 exp(-0.0455 s) - 0.335 exp(-0.3 s)."""
+    return 1.0 - 0.165 * np.exp(-0.0455 * s) - 0.335 * np.exp(-0.3 * s)
+
+
+def added_mass_normal(chord: float, density: float) -> float:
+    """Added mass of a flat plate moving normal to itself, per span: rho pi c^2 / 4."""
+    return density * math.pi * chord * chord / 4.0

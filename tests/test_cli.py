@@ -1,0 +1,45 @@
+"""The command line: one JSON document on stdout, one-line errors with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from clients.cli import main
+
+
+def run_cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "clients.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_towed_simulate_prints_one_json_document_with_the_towed_fields():
+    p = run_cli("simulate", "--towed-speed", "0.7", "--max-periods", "8", "--tolerance", "0.01", "--json")
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)  # exactly one document: json.loads refuses trailing data
+    for key in ("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods", "converged",
+                "residual", "spec", "version", "thrust_coefficient", "lift_coefficient_amplitude"):
+        assert key in doc
+    assert doc["U"] == pytest.approx(0.7)
+    assert doc["St"] == pytest.approx(1.0 * 0.2 / 0.7)
+    assert doc["thrust_coefficient"] == pytest.approx(doc["thrust"] / (0.5 * 1000 * 0.7**2))
+    assert doc["spec"]["motion"] == {"type": "towed", "speed": 0.7}
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--length", "-1"], "body.length"),
+        (["--amplitude", "0.6"], "A*"),
+        (["--panels", "3"], "numerics.panels"),
+        (["--amplitude", "nan"], "gait.amplitude"),
+        (["--heave", "0.1"], "--heave"),
+        (["--bogus"], "unrecognized"),
+    ],
+)
+def test_bad_options_exit_2_with_one_line(capsys, args, fragment):
+    assert main(["simulate", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and fragment in err

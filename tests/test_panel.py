@@ -1,0 +1,185 @@
+"""The panel method against exact theory (MODEL.md section 5) and its own invariants.
+
+Exact references: Kelvin's theorem, the added mass of a flat plate, Wagner's function (exact, from
+its Laplace integral; R. T. Jones's fit is within 1.1 % of it), Theodorsen's lift, Garrick's thrust.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import RHO, harmonic, last_period, plate_spec, run_periods
+
+from fmu.gaits import RigidPlate
+from fmu.panel import BodyState, VortexFlow, shed_offset
+from fmu.schema import Spec
+from fmu.theory import (
+    added_mass_normal,
+    garrick_heave_thrust_coefficient,
+    theodorsen_lift,
+    wagner,
+    wagner_jones,
+)
+
+
+def test_kelvin_total_circulation_is_zero_every_step():
+    """Bound + wake circulation = 0 to 1e-12 of the largest bound circulation, every step."""
+    for spec in (
+        Spec.model_validate(
+            {"motion": {"type": "towed", "speed": 0.7}, "numerics": {"wake_cutoff": 2.0}}
+        ),
+        plate_spec(1.0, heave=0.05, pitch=5.0, panels=20, spp=40),
+    ):
+        sim = run_periods(spec, 12)
+        r = sim.records()
+        assert sim.flow.wake.first_active > 0 or spec.gait.type == "heave_pitch"
+        scale = np.abs(r["bound_circulation"]).max()
+        assert scale > 0
+        assert np.abs(r["total_circulation"]).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("panels", [20, 80])
+def test_added_mass_of_a_plate_converges_to_rho_pi_c2_over_4(panels):
+    """Impulsive normal motion, no wake: impulse / velocity is the added mass, rho pi c^2 / 4.
+
+    The node-vortex lattice gives exactly (1 + 1/N) times it: first-order convergence in N.
+    """
+    plate = RigidPlate(1.0, 0.0, 0.0, 0.0, 0.5, panels)
+    x, y, u, v = plate.shape(0.0, 0.0)
+    flow = VortexFlow(1.0, RHO, 0.02, 1e9)
+    sol = flow.start(BodyState(x, y, u, v + 1.0))
+    ratio = sol.impulse[1] / added_mass_normal(1.0, RHO)
+    assert ratio == pytest.approx(1.0 + 1.0 / panels, rel=1e-9)
+    assert abs(sol.impulse[0]) < 1e-12
+
+
+def wagner_run(panels, alpha=math.radians(1.0), steps_per_chord=None, s_end=40.0):
+    c, U = 1.0, 1.0
+    dt = (steps_per_chord and c / steps_per_chord) or 1.0 / panels
+    plate = RigidPlate(c, 0.0, 0.0, 0.0, 0.5, panels, incidence=alpha)
+    flow = VortexFlow(c, RHO, 0.02, 1e9)
+
+    def body(t):
+        x, y, u, v = plate.shape(0.0, 0.0)
+        return BodyState(x + U * t, y, u + U, v)
+
+    flow.start(body(0.0))
+    s, cl = [], []
+    for n in range(1, int(s_end * c / (2 * U * dt)) + 1):
+        t = n * dt
+        flow.convect_wake(dt)
+        b = body(t)
+        sol = flow.solve(b, t)
+        flow.commit(b, sol)
+        s.append(2 * U * t / c)
+        cl.append(sol.force_pressure[1] / (0.5 * RHO * U * U * c) / (2 * math.pi * alpha))
+    return np.array(s), np.array(cl)
+
+
+def test_impulsive_start_follows_wagner():
+    """Lift after an impulsive start at 1 degree: Wagner within 2 % for s >= 1, -> 2 pi alpha."""
+    s, ratio = wagner_run(20, s_end=200.0)
+    probe = np.array([1.0, 2.0, 5.0, 10.0, 20.0, 50.0])
+    idx = [int(np.argmin(abs(s - p))) for p in probe]
+    exact = wagner(s[idx])
+    np.testing.assert_allclose(ratio[idx], exact, rtol=0.02)
+    # R. T. Jones's fit (MODEL.md) deviates from the exact function by up to 1.1 %.
+    np.testing.assert_allclose(ratio[idx], wagner_jones(s[idx]), rtol=0.032)
+    assert ratio[-1] == pytest.approx(1.0, rel=0.01)  # steady state: C_L = 2 pi alpha
+    assert ratio[-1] == pytest.approx(float(wagner(s[-1])), rel=0.005)
+
+
+def test_wagner_error_shrinks_with_panels():
+    """First-order convergence in N of the early lift (s = 1): the error halves per doubling."""
+    errs = []
+    for n in (20, 40):
+        s, ratio = wagner_run(n, s_end=1.2)
+        i = int(np.argmin(abs(s - 1.0)))
+        errs.append(abs(ratio[i] / wagner(s[i]) - 1))
+    assert errs[1] < 0.65 * errs[0]
+
+
+def test_shed_offset_solves_the_lattice_condition():
+    from scipy.special import digamma
+
+    for h in (1e-4, 0.05, 0.3, 1.0, 3.0):
+        d = shed_offset(1.0, h)
+        assert digamma(d / h) == pytest.approx(digamma(0.5) + math.log(1.0 / h), abs=1e-10)
+    assert shed_offset(1.0, 1.0) == pytest.approx(0.5)  # the lattice just continues
+    assert shed_offset(1.0, 1e-9) == pytest.approx(math.exp(-np.euler_gamma) / 4, rel=1e-6)
+
+
+@pytest.mark.parametrize("k", [0.25, 0.5, 1.0, 2.0])
+@pytest.mark.parametrize("motion", ["heave", "pitch"])
+def test_theodorsen_lift_amplitude_and_phase(k, motion):
+    """Lift of a heaving or pitching plate (h0/c = 0.01 or 1 degree about the quarter chord):
+    amplitude within 2 % and phase within 2 degrees of Theodorsen, after the start has decayed."""
+    heave, pitch = (0.01, 0.0) if motion == "heave" else (0.0, 1.0)
+    spec = plate_spec(k, heave=heave, pitch=pitch, phase=0.0, panels=40, spp=80)
+    sim = run_periods(spec, 8)
+    got = harmonic(sim, "lateral_force")
+    exact = theodorsen_lift(k, 1.0, 1.0, RHO, heave, math.radians(pitch), 0.25)
+    assert abs(got) == pytest.approx(abs(exact), rel=0.02)
+    assert abs(math.degrees(np.angle(got / exact))) < 2.0
+
+
+@pytest.mark.parametrize("k", [0.5, 1.0, 2.0])
+def test_garrick_thrust_with_suction_and_none_without(k):
+    """Heaving plate: mean thrust with leading-edge suction within 3 % of Garrick; with pressure
+    alone the force is normal to the plate, so its mean thrust is zero to round-off."""
+    h0 = 0.01
+    sim = run_periods(plate_spec(k, heave=h0, panels=80, spp=160, leading_edge_suction=True), 8)
+    _, fx = last_period(sim, "thrust")
+    ct = fx.mean() / (0.5 * RHO)
+    assert ct == pytest.approx(garrick_heave_thrust_coefficient(k, h0 / 0.5), rel=0.03)
+    _, px = last_period(sim, "pressure_x")
+    _, py = last_period(sim, "pressure_y")
+    assert np.abs(px).max() <= 1e-12 * np.abs(py).max()
+
+
+def test_impulse_normal_force_equals_pressure_force_on_a_plate():
+    """Flat plate heaving and pitching: the vortex-impulse force's normal component equals the
+    pressure force within 1 % at N = 160 (largest gap over a period, relative to the largest
+    force), with dt = T / (2 N); the gap is O(1/N) at that ratio: it halves from N = 80 to 160."""
+    gaps = []
+    for panels in (80, 160):
+        spec = plate_spec(1.0, heave=0.01, pitch=1.0, phase=90.0, panels=panels, spp=2 * panels)
+        sim = run_periods(spec, 6)
+        r = sim.records()
+        n = spec.numerics.steps_per_period
+        # Pitch is small: the normal is (-sin a, cos a); project both forces on it.
+        t = r["t"][-n:]
+        a = np.radians(1.0) * np.sin(2 * math.pi * spec.gait.frequency * t + math.pi / 2)
+        nx, ny = -np.sin(a), np.cos(a)
+        fi = r["impulse_x"][-n:] * nx + r["impulse_y"][-n:] * ny
+        fp = r["pressure_x"][-n:] * nx + r["pressure_y"][-n:] * ny
+        gaps.append(np.abs(fi - fp).max() / np.abs(fp).max())
+    assert gaps[1] < 0.01
+    assert gaps[1] < 0.6 * gaps[0]
+
+
+def _across_head_tangent(panels):
+    spec = Spec.model_validate(
+        {"motion": {"type": "towed", "speed": 0.7}, "numerics": {"panels": panels}}
+    )
+    sim = run_periods(spec, 3)
+    r = sim.records()
+    n = spec.numerics.steps_per_period
+    across = []
+    for i in range(len(r["t"]) - n, len(r["t"])):
+        x, y, _, _ = sim.gait.shape(r["theta"][i], sim.omega)
+        tx, ty = x[1] - x[0], y[1] - y[0]
+        norm = math.hypot(tx, ty)
+        dx = r["impulse_x"][i] - r["pressure_x"][i]
+        dy = r["impulse_y"][i] - r["pressure_y"][i]
+        across.append((-dx * ty + dy * tx) / norm)
+    return np.abs(across).max() / np.abs(r["pressure_y"][-n:]).max()
+
+
+def test_suction_is_along_the_head_tangent_on_a_curved_swimmer():
+    """Towed wave swimmer: impulse force minus pressure force is the leading-edge suction, so its
+    component across the head tangent vanishes with resolution: < 1 % of the peak lateral force
+    at N = 80, and at least halved from N = 20."""
+    coarse, fine = _across_head_tangent(20), _across_head_tangent(80)
+    assert fine < 0.01
+    assert fine < 0.5 * coarse
