@@ -89,9 +89,7 @@ def add_spec_options(p: argparse.ArgumentParser) -> None:
     for opt, (_section, name, field) in spec_options().items():
         ann = field.annotation
         if ann is bool:
-            g.add_argument(
-                opt, action=argparse.BooleanOptionalAction, default=None, help=_describe(field)
-            )
+            g.add_argument(opt, action=argparse.BooleanOptionalAction, default=None, help=_describe(field))
             continue
         typ = int if ann is int else (str if name == "com" else float)
         g.add_argument(opt, type=typ, default=None, metavar=name.upper(), help=_describe(field))
@@ -134,9 +132,7 @@ class ProgressBar:
             return
         self.shown = True
         n = int(30 * min(max(fraction, 0.0), 1.0))
-        self.stream.write(
-            f"\r[{'#' * n}{'.' * (30 - n)}] {100 * fraction:5.1f}% {message[:40]:40s}"
-        )
+        self.stream.write(f"\r[{'#' * n}{'.' * (30 - n)}] {100 * fraction:5.1f}% {message[:40]:40s}")
         self.stream.flush()
 
     def close(self) -> None:
@@ -196,9 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="run one case to steady state")
     add_spec_options(s)
     s.add_argument("--json", action="store_true", help="print the result as one JSON document")
-    s.add_argument(
-        "--plot", type=Path, metavar="FILE.png", help="draw the speed transient and wake"
-    )
+    s.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the speed transient and wake")
     s.set_defaults(func=cmd_simulate)
     return p
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -78,56 +79,40 @@ class TravellingWave:
         env = s / L + eps
         return B * env * np.sin(ph), -B * env * np.cos(ph)
 
-    def axial(
-        self, s_nodes: np.ndarray, theta: float
-    ) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """x(s_j) - x(0) and its theta-derivative at the nodes, plus their arc-length means.
-
-        x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds';  d/dtheta of it = int_0^s y' y'_theta / sqrt(1 - y'^2).
-        The mean uses int_0^L (x(s) - x(0)) ds = -int_0^L (L - s) sqrt(1 - y'^2) ds.
-        """
-        a, b = s_nodes[:-1], s_nodes[1:]
-        h = (b - a)[:, None]
-        sq = a[:, None] + h * _GL_X[None, :]
-        dy, dy_dth = self._slope(sq, theta)
-        c = np.sqrt(1.0 - dy * dy)
+    @cached_property
+    def _grid(self) -> tuple[np.ndarray, ...]:
+        """Quadrature of the spine integrals: Gauss points per node interval (L/2 made a break
+        point), their weights, and the index of each node and of s = L/2 in the break points."""
+        L, N = self.length, self.panels
+        nodes = np.linspace(0.0, L, N + 1)
+        breaks = np.union1d(nodes, [0.5 * L])
+        h = np.diff(breaks)[:, None]
+        sq = breaks[:-1, None] + h * _GL_X[None, :]
         w = h * _GL_W[None, :]
-        dx = -(c * w).sum(axis=1)
-        dx_dth = (dy * dy_dth / c * w).sum(axis=1)
-        x = np.concatenate(([0.0], np.cumsum(dx)))
-        x_th = np.concatenate(([0.0], np.cumsum(dx_dth)))
-        L = self.length
-        x_mean = -((L - sq) * c * w).sum() / L
-        x_th_mean = ((L - sq) * dy * dy_dth / c * w).sum() / L
-        return x, x_th, x_mean, x_th_mean
+        return sq, w, np.searchsorted(breaks, nodes), int(np.searchsorted(breaks, 0.5 * L)), nodes
 
     def shape(self, theta: float, omega: float) -> tuple[np.ndarray, ...]:
-        L, N = self.length, self.panels
-        s = np.linspace(0.0, L, N + 1)
-        if self.com == "midpoint":
-            # Integrate on a grid holding s = L/2 as well, then read the reference there.
-            grid = np.union1d(s, [0.5 * L])
-            x_all, xth_all, _, _ = self.axial(grid, theta)
-            i_mid = int(np.searchsorted(grid, 0.5 * L))
-            idx = np.searchsorted(grid, s)
-            x, x_th = x_all[idx] - x_all[i_mid], xth_all[idx] - xth_all[i_mid]
-            y, y_th = self.lateral(s, theta)
-            y_ref, yth_ref = self.lateral(np.array([0.5 * L]), theta)
-            y, y_th = y - y_ref[0], y_th - yth_ref[0]
-        else:
-            x, x_th, x_mean, xth_mean = self.axial(s, theta)
-            x, x_th = x - x_mean, x_th - xth_mean
-            y, y_th = self.lateral(s, theta)
-            y_mean, yth_mean = self._lateral_mean(theta)
-            y, y_th = y - y_mean, y_th - yth_mean
-        return x, y, omega * x_th, omega * y_th
-
-    def _lateral_mean(self, theta: float) -> tuple[float, float]:
+        """x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds' and d/dtheta of it = int_0^s y' y'_th / sqrt(...);
+        the arc-length mean uses int_0^L (x - x(0)) ds = -int_0^L (L - s) sqrt(1 - y'^2) ds."""
         L = self.length
-        s = (np.arange(self.panels)[:, None] + _GL_X[None, :]) * (L / self.panels)
-        w = np.broadcast_to(_GL_W * (1.0 / self.panels), s.shape)
+        sq, w, i_nodes, i_mid, s = self._grid
+        dy, dy_dth = self._slope(sq, theta)
+        c = np.sqrt(1.0 - dy * dy)
+        g = dy * dy_dth / c
+        x_all = np.concatenate(([0.0], np.cumsum(-(c * w).sum(axis=1))))
+        xth_all = np.concatenate(([0.0], np.cumsum((g * w).sum(axis=1))))
+        x, x_th = x_all[i_nodes], xth_all[i_nodes]
         y, y_th = self.lateral(s, theta)
-        return float((y * w).sum()), float((y_th * w).sum())
+        if self.com == "midpoint":
+            x_ref, xth_ref = x_all[i_mid], xth_all[i_mid]
+            y_ref, yth_ref = self.lateral(np.array([0.5 * L]), theta)
+            y_ref, yth_ref = float(y_ref[0]), float(yth_ref[0])
+        else:
+            x_ref = -((L - sq) * c * w).sum() / L
+            xth_ref = ((L - sq) * g * w).sum() / L
+            yq, yq_th = self.lateral(sq, theta)
+            y_ref, yth_ref = (yq * w).sum() / L, (yq_th * w).sum() / L
+        return x - x_ref, y - y_ref, omega * (x_th - xth_ref), omega * (y_th - yth_ref)
 
 
 @dataclass(frozen=True)

@@ -56,33 +56,6 @@ def influence(tx, ty, sx, sy, delta2):  # pragma: no cover - jitted
     return ku, kv
 
 
-@njit(**_JIT)
-def wake_self_velocity(x, y, g, delta2, out_u, out_v):  # pragma: no cover - jitted
-    """out += velocity each wake vortex induces on all the others (desingularised, symmetric pairs).
-
-    Uses K(z_i - z_j) = -K(z_j - z_i): each pair is visited once, halving the work of a plain sum.
-    """
-    n = x.shape[0]
-    for i in range(n):
-        xi = x[i]
-        yi = y[i]
-        gi = g[i]
-        u = 0.0
-        v = 0.0
-        for j in range(i + 1, n):
-            dx = xi - x[j]
-            dy = yi - y[j]
-            r = INV_2PI / (dx * dx + dy * dy + delta2)
-            wj = g[j] * r
-            wi = gi * r
-            u -= wj * dy
-            v += wj * dx
-            out_u[j] += wi * dy
-            out_v[j] -= wi * dx
-        out_u[i] += u
-        out_v[i] += v
-
-
 MULTIPOLE_TERMS = 12
 
 

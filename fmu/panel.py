@@ -12,9 +12,11 @@ Gamma_0 .. Gamma_(N-1); mu_j = -sum_(k<=j) Gamma_k and the bound circulation is 
 
 One step (t_n -> t_(n+1)), second order in dt:
 1. convect the wake with Adams-Bashforth 2 from the velocities at t_n (desingularised kernel);
-2. place the new vortex at the material point shed at t_(n+1/2): half a step downstream of the tail,
-   along the tail tangent, with the relative tangential fluid speed there (mid-point lumping of the
-   vorticity shed during the step, which makes the near wake second order);
+2. the circulation shed during the step is a uniform vortex segment along the tail tangent, of
+   length (relative tangential fluid speed at the tail) * dt, starting where the lattice
+   consistency condition of :func:`shed_segment` puts it; the collocation points feel it as a
+   segment (integrated exactly), everything else as a point vortex at its centre, which it
+   becomes after the step;
 3. solve no-penetration at the N collocation points plus Kelvin (total circulation zero) for the N
    body vortices and the new one;
 4. forces: pressure jump delta_p = rho (D mu/Dt + (v_mean - v_sheet).t d(mu)/ds) on each panel, with
@@ -42,13 +44,15 @@ from .kernels import (
     add_multipole_velocity,
     influence,
     multipole_coefficients,
-    wake_self_velocity,
 )
 
 CLUSTER_SIZE = 64
-# Time derivatives of the doublets and of the impulse: backward differences through this many past
-# solutions (3: third order, error ~ (omega dt)^3 / 4; 2 would be BDF2, error ~ (omega dt)^2 / 3).
-BACKWARD_ORDER = int(__import__("os").environ.get("BO", "3"))
+# Time derivatives of the doublets, the impulse and the body motion: backward differences through
+# this many past solutions (order 4). The thrust is a small difference of large lateral forces, so
+# the derivative's phase error matters: BDF2 moved the towed thrust by 4 % at 20 steps/period.
+# Wake convection: Adams-Bashforth of this order.
+BACKWARD_ORDER = 4
+WAKE_ORDER = 3
 
 
 @dataclass
@@ -74,6 +78,9 @@ class Wake:
     gamma: np.ndarray
     u_prev: np.ndarray
     v_prev: np.ndarray
+    u_prev2: np.ndarray
+    v_prev2: np.ndarray
+    age: np.ndarray  # convection steps each vortex has taken as a free vortex
     n: int = 0
     first_active: int = 0
     frozen_circulation: float = 0.0
@@ -82,20 +89,20 @@ class Wake:
     n_clustered: int = 0
     cluster_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
     cluster_y: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    cluster_coef: np.ndarray = field(
-        default_factory=lambda: np.zeros((0, MULTIPOLE_TERMS), complex)
-    )
+    cluster_coef: np.ndarray = field(default_factory=lambda: np.zeros((0, MULTIPOLE_TERMS), complex))
+    # The newest vortices, still upstream of the tail node, ride with the tail (see attached_xi).
+    attached_xi: list[float] = field(default_factory=list)
 
     @classmethod
     def empty(cls, capacity: int = 1024) -> Wake:
-        z = [np.zeros(capacity) for _ in range(5)]
-        return cls(*z)
+        z = [np.zeros(capacity) for _ in range(7)]
+        return cls(*z, np.zeros(capacity, dtype=np.int64))
 
     def grow(self) -> None:
         cap = 2 * self.x.shape[0]
-        for name in ("x", "y", "gamma", "u_prev", "v_prev"):
+        for name in ("x", "y", "gamma", "u_prev", "v_prev", "u_prev2", "v_prev2", "age"):
             old = getattr(self, name)
-            new = np.zeros(cap)
+            new = np.zeros(cap, dtype=old.dtype)
             new[: self.n] = old[: self.n]
             setattr(self, name, new)
 
@@ -103,14 +110,28 @@ class Wake:
     def active(self) -> slice:
         return slice(self.first_active, self.n)
 
+    @property
+    def free(self) -> slice:
+        """Active vortices that move with the flow (the attached ones excluded)."""
+        return slice(self.first_active, self.n - len(self.attached_xi))
+
+    @property
+    def attached(self) -> slice:
+        return slice(self.n - len(self.attached_xi), self.n)
+
     def total_circulation(self) -> float:
         return self.frozen_circulation + float(self.gamma[self.active].sum())
 
-    def impulse(self) -> np.ndarray:
-        """sum Gamma (y, -x) over all wake vortices (without rho)."""
-        a = self.active
-        g = self.gamma[a]
-        return self.frozen_impulse + np.array([g @ self.y[a], -(g @ self.x[a])])
+    def impulse(self, x_att: np.ndarray | None = None, y_att: np.ndarray | None = None) -> np.ndarray:
+        """sum Gamma (y, -x) over all wake vortices (without rho); the attached ones at (x_att,
+        y_att) when given."""
+        f = self.free if x_att is not None else self.active
+        g = self.gamma[f]
+        out = self.frozen_impulse + np.array([g @ self.y[f], -(g @ self.x[f])])
+        if x_att is not None:
+            ga = self.gamma[self.attached]
+            out = out + np.array([ga @ y_att, -(ga @ x_att)])
+        return out
 
     def copy(self) -> Wake:
         return copy.deepcopy(self)
@@ -133,9 +154,7 @@ class Wake:
             self.cluster_coef = np.vstack((self.cluster_coef, a[None, :]))
             self.n_clustered += CLUSTER_SIZE
 
-    def add_frozen_velocity(
-        self, px: np.ndarray, py: np.ndarray, u: np.ndarray, v: np.ndarray
-    ) -> None:
+    def add_frozen_velocity(self, px: np.ndarray, py: np.ndarray, u: np.ndarray, v: np.ndarray) -> None:
         """Velocity of the frozen far wake at points p (exact kernel; they are far away)."""
         b = slice(self.n_clustered, self.first_active)
         add_induced_velocity(px, py, self.x[b], self.y[b], self.gamma[b], 0.0, u, v)
@@ -158,42 +177,84 @@ class FlowSolution:
     suction: np.ndarray  # leading-edge suction, along the head tangent, N/m
     impulse: np.ndarray  # rho sum Gamma (y, -x), kg/s per span
     panel_load: np.ndarray  # delta_p * panel length, N/m, per panel (along n)
+    slip: np.ndarray | None = None  # (v_mean - v_sheet) . t at the collocation points, m/s
+    velocity: np.ndarray | None = None  # (U, V) of the reference point, when solved for
+    # The attached near wake after this step (oldest first, the new vortex last): distances past
+    # the last collocation point, positions, and the distance of the tail node.
+    attached_xi: np.ndarray | None = None
+    attached_x: np.ndarray | None = None
+    attached_y: np.ndarray | None = None
+    tail_xi: float = 0.0
 
     @property
     def bound_circulation(self) -> float:
         return float(self.gamma.sum())
 
 
-def shed_offset(ell: float, h: float) -> float:
-    """Distance from the last collocation point to the newest wake vortex, along the tail tangent.
+@dataclass
+class Newton:
+    """Newton's law for the reference point, as extra rows of the flow's linear system.
 
-    The body is a lattice of node vortices (spacing ell, collocation half-way between), the wake a
-    lattice of spacing h = (relative tangential speed at the tail) * dt. A uniform vortex sheet that
-    crosses the trailing edge must induce no normal velocity at the last collocation point, or the
-    discrete Kutta condition carries an O(1) error that does not vanish as ell -> 0 (a lumped
-    sheet upstream, a finer one downstream). Summing both half-infinite lattices, the condition is
-
-        digamma(a + 1/2) = digamma(1/2) + ln(ell / h),     offset = (a + 1/2) h,
-
-    which gives offset = ell / 2 (the lattice simply continues) when h = ell, and offset ->
-    ell exp(-euler_gamma) / 4 + h / 2 as h -> 0 (the vortex sits at the middle of the sheet
-    segment shed during the step).
+    M dU/dt = F_pressure + extra_force + F_drag, with dU/dt by the same backward differences as the
+    doublets (w_now U + velocity_history, velocity_history = sum of the past terms), the drag
+    linearised about the guess (drag_force + drag_slope (U - U_guess), x only), the slip velocity of
+    the pressure term taken from the previous iterate, and extra_force (the leading-edge suction,
+    when selected) lagged the same way. Iterating to a fixed point makes all of it implicit.
     """
-    if h <= 1e-12 * ell:
+
+    mass: float
+    velocity_history: np.ndarray
+    velocity_guess: np.ndarray
+    drag_force: float
+    drag_slope: float
+    extra_force: np.ndarray
+    slip: np.ndarray | None = None
+    lateral_free: bool = True  # False: V = 0 (a plate whose heave is prescribed)
+
+
+def shed_segment(ell: float, h: float) -> float:
+    """Where the sheet shed during the last step starts: its distance past the last collocation point.
+
+    The body is a lattice of node vortices (spacing ell, collocation half-way between). The sheet
+    shed during a step, of length h = (relative tangential speed at the tail) * dt, is one uniform
+    vortex segment [s0, s0 + h]; older wake vortices sit at the middles of their own segments,
+    s0 + (m + 1/2) h. A uniform vortex sheet that crosses the trailing edge must induce no normal
+    velocity at the last collocation point, or the discrete Kutta condition carries an O(1) error
+    that does not vanish as ell -> 0. Summing the upstream lattice, the segment and the downstream
+    lattice, with b = s0 / h:
+
+        digamma(b + 3/2) - ln(1 + 1/b) = digamma(1/2) + ln(ell / h),
+
+    whose root tends to s0 = ell exp(digamma(1/2)) = 0.1404 ell as h -> 0 (the sheet then starts
+    0.36 ell upstream of the tail node: the node-vortex lattice's effective trailing edge).
+    """
+    if h <= 1e-9 * ell:
         return ell * _SHEET_START
     target = _DIGAMMA_HALF + math.log(ell / h)
-    # Solve digamma(x) = target for x = a + 1/2 > 0 (digamma is increasing there).
-    x = math.exp(target) + 0.5 if target >= -0.5 else -1.0 / (target + 0.5772156649015329 - 1e-300)
-    x = max(x, 1e-6)
-    for _ in range(60):
-        psi, psi1 = _digamma_trigamma(x)
-        step = (psi - target) / psi1
-        x_next = x - step if x - step > 0 else 0.5 * x
-        if abs(x_next - x) <= 1e-14 * x:
-            x = x_next
+    # Newton in log b: the left side increases monotonically from -inf to +inf.
+    lb = math.log(max(_SHEET_START * ell / h, 1e-6))
+    for _ in range(100):
+        b = math.exp(lb)
+        psi, psi1 = _digamma_trigamma(b + 1.5)
+        f = psi - math.log1p(1.0 / b) - target
+        df = b * (psi1 + 1.0 / (b * (b + 1.0)))
+        step = max(min(f / df, 2.0), -2.0)
+        lb -= step
+        if abs(step) < 1e-13:
             break
-        x = x_next
-    return float(x * h)
+    return math.exp(lb) * h
+
+
+def segment_influence(px, py, xa, ya, ex, ey, h):
+    """Velocity per unit circulation at points p of a uniform vortex segment from a along e, length h.
+
+    u - i v = -i / (2 pi h e) ln((z - a) / (z - a - h e)); it tends to a point vortex far away.
+    """
+    e = complex(ex, ey)
+    z = px + 1j * py
+    za = complex(xa, ya)
+    w = (-1j / (2.0 * math.pi * h * e)) * np.log((z - za) / (z - za - h * e))
+    return w.real, -w.imag
 
 
 def _digamma_trigamma(x: float) -> tuple[float, float]:
@@ -260,12 +321,14 @@ class VortexFlow:
         return ell, tx, ty, -ty, tx, cx, cy, cu, cv
 
     def _wake_velocity_at(
-        self, px: np.ndarray, py: np.ndarray, delta2: float = 0.0
+        self, px: np.ndarray, py: np.ndarray, delta2: float = 0.0, attached: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Velocity the whole wake induces at body points: active vortices, then the frozen ones."""
+        """Velocity the wake induces at body points: active vortices (the attached ones at their
+        stored positions, unless ``attached`` is false), then the frozen ones."""
         u = np.zeros(px.shape[0])
         v = np.zeros(px.shape[0])
-        w, a = self.wake, self.wake.active
+        w = self.wake
+        a = w.active if attached else w.free
         add_induced_velocity(px, py, w.x[a], w.y[a], w.gamma[a], delta2, u, v)
         w.add_frozen_velocity(px, py, u, v)
         return u, v
@@ -286,43 +349,54 @@ class VortexFlow:
         mu = -np.cumsum(gamma[:N])
         imp = self.rho * np.array([gamma @ body.y, -(gamma @ body.x)])
         zero = np.zeros(2)
-        sol = FlowSolution(t, gamma, 0.0, np.nan, np.nan, mu, zero, zero, zero, imp, np.zeros(N))
+        sol = FlowSolution(t, gamma, 0.0, np.nan, np.nan, mu, zero, zero, zero, imp, np.zeros(N), np.zeros(N))
         self.history = [sol]
         self._body = body
         self._u_tail = self._fluid_velocity_at_tail(body, gamma)
         return sol
 
     def convect_wake(self, dt: float) -> None:
-        """Move the free wake from t_n to t_n + dt (Adams-Bashforth 2; Euler for a vortex's first step)."""
-        w = self.wake
-        a = w.active
-        if w.n == w.first_active:
-            return
-        u, v = self._velocities_at_wake()
-        h1 = self._last_dt
-        ab = 1.0 + 0.5 * dt / h1 if h1 else 1.0
-        old = 0.5 * dt / h1 if h1 else 0.0
-        lo, hi = w.first_active, w.n
-        # The newest vortex has no previous velocity: one Euler step.
-        u_prev = w.u_prev[lo:hi].copy()
-        v_prev = w.v_prev[lo:hi].copy()
-        has_prev = np.ones(hi - lo, dtype=bool)
-        has_prev[-1] = False
-        coef_new = np.where(has_prev, ab, 1.0)
-        coef_old = np.where(has_prev, old, 0.0)
-        w.x[a] += dt * (coef_new * u - coef_old * u_prev)
-        w.y[a] += dt * (coef_new * v - coef_old * v_prev)
-        w.u_prev[a] = u
-        w.v_prev[a] = v
+        """Move the free wake from t_n to t_n + dt with Adams-Bashforth of order up to WAKE_ORDER.
 
-    def _velocities_at_wake(self) -> tuple[np.ndarray, np.ndarray]:
-        w, a = self.wake, self.wake.active
+        A vortex that has taken k free steps has k past velocities: Euler, then AB2, then AB3 (AB2
+        again for a step whose length differs from the previous ones').
+        """
+        w = self.wake
+        f = w.free
+        if f.stop <= f.start:
+            return
+        u, v = self._velocities_at_free_wake()
+        age = w.age[f]
+        h1, h2 = self._last_dt, self._last_dt2
+        cu = np.ones(age.shape[0])
+        c1 = np.zeros_like(cu)
+        c2 = np.zeros_like(cu)
+        if h1:
+            r = dt / h1
+            two = age >= 1
+            cu[two], c1[two] = 1.0 + 0.5 * r, -0.5 * r
+            uniform = h2 is not None and abs(h1 - dt) <= 1e-12 * dt and abs(h2 - dt) <= 1e-12 * dt
+            if WAKE_ORDER >= 3 and uniform:
+                three = age >= 2
+                cu[three], c1[three], c2[three] = 23 / 12, -16 / 12, 5 / 12
+        w.x[f] += dt * (cu * u + c1 * w.u_prev[f] + c2 * w.u_prev2[f])
+        w.y[f] += dt * (cu * v + c1 * w.v_prev[f] + c2 * w.v_prev2[f])
+        w.u_prev2[f] = w.u_prev[f]
+        w.v_prev2[f] = w.v_prev[f]
+        w.u_prev[f] = u
+        w.v_prev[f] = v
+        w.age[f] += 1
+
+    def _velocities_at_free_wake(self) -> tuple[np.ndarray, np.ndarray]:
+        w, a, f = self.wake, self.wake.active, self.wake.free
         body, gamma = self._body, self.history[-1].gamma
-        px, py = w.x[a], w.y[a]
+        px, py = w.x[f], w.y[f]
         u = np.zeros(px.shape[0])
         v = np.zeros(px.shape[0])
         add_induced_velocity(px, py, body.x, body.y, gamma, self.delta2, u, v)
-        wake_self_velocity(px, py, w.gamma[a].copy(), self.delta2, u, v)
+        # Plain all-pairs sum (the self term vanishes with delta > 0): it vectorises, and beat
+        # the pairwise-symmetric loop by 6x in pair throughput.
+        add_induced_velocity(px, py, w.x[a], w.y[a], w.gamma[a], self.delta2, u, v)
         return u, v
 
     def _fluid_velocity_at_tail(self, body: BodyState, gamma: np.ndarray) -> np.ndarray:
@@ -331,42 +405,97 @@ class VortexFlow:
         add_induced_velocity(px, py, body.x, body.y, gamma, self.delta2, u, v)
         return np.array([u[0], v[0]])
 
-    def solve(self, body: BodyState, t: float) -> FlowSolution:
-        """Flow at time t for the body state given, with one new shed vortex. Changes no state."""
-        N = body.panels
-        prev = self.history[-1]
-        h2 = t - prev.t
-        ell, tx, ty, nx, ny, cx, cy, cu, cv = self._panels(body)
+    def solve(self, body: BodyState, t: float, newton: Newton | None = None) -> FlowSolution:
+        """Flow at time t for the body state given, with one new shed vortex. Changes no state.
 
-        # New vortex: material point shed half a step ago, carried along the tail tangent.
+        With ``newton`` the velocity (U, V) of the reference point is an unknown too, closed by
+        Newton's law (see :class:`Newton`); ``body.u, body.v`` then hold the shape velocities plus
+        ``newton.velocity_guess``, which only serves the placement of the shed vortex.
+        """
+        N = body.panels
+        ell, tx, ty, nx, ny, cx, cy, cu, cv = self._panels(body)
+        past = self.history[-BACKWARD_ORDER:]
+        weights = backward_weights(tuple(p.t for p in past) + (t,))
+        w_now = weights[-1]
+
+        # The sheet shed during the step: a uniform segment [s0, s0 + seg] (see shed_segment).
+        h = t - past[-1].t
         q = (self._u_tail[0] - body.u[-1]) * tx[-1] + (self._u_tail[1] - body.v[-1]) * ty[-1]
         q = max(q, 0.0)  # never place it upstream onto the body
-        d = shed_offset(ell[-1], h2 * q)
-        x_new = cx[-1] + d * tx[-1]
-        y_new = cy[-1] + d * ty[-1]
+        seg = h * q
+        s0 = shed_segment(ell[-1], seg)
+        # Vortices still upstream of the tail node ride with the tail, one segment further per step.
+        xi_att = np.asarray(self.wake.attached_xi) + seg
+        x_att = cx[-1] + xi_att * tx[-1]
+        y_att = cy[-1] + xi_att * ty[-1]
+        g_att = self.wake.gamma[self.wake.attached]
+        x_new = cx[-1] + (s0 + 0.5 * seg) * tx[-1]  # the segment's centre: its impulse and far field
+        y_new = cy[-1] + (s0 + 0.5 * seg) * ty[-1]
 
         ku, kv = influence(cx, cy, body.x[:N], body.y[:N], 0.0)
-        ku_new, kv_new = influence(cx, cy, np.array([x_new]), np.array([y_new]), 0.0)
-        uw, vw = self._wake_velocity_at(cx, cy)
-
-        A = np.empty((N + 1, N + 1))
-        A[:N, :N] = ku * nx[:, None] + kv * ny[:, None]
-        A[:N, N] = ku_new[:, 0] * nx + kv_new[:, 0] * ny
-        A[N] = 1.0
+        if seg > 1e-9 * ell[-1]:
+            xa, ya = cx[-1] + s0 * tx[-1], cy[-1] + s0 * ty[-1]
+            ku_new, kv_new = segment_influence(cx, cy, xa, ya, tx[-1], ty[-1], seg)
+        else:
+            ku_new, kv_new = influence(cx, cy, np.array([x_new]), np.array([y_new]), 0.0)
+            ku_new, kv_new = ku_new, kv_new
+        uw, vw = self._wake_velocity_at(cx, cy, attached=False)
+        add_induced_velocity(cx, cy, x_att, y_att, g_att, 0.0, uw, vw)
         wake_circ = self.wake.total_circulation()
-        rhs = np.concatenate(((cu - uw) * nx + (cv - vw) * ny, [-wake_circ]))
-        sol = np.linalg.solve(A, rhs)
+        free = newton is not None
+        m = N + 1 + (2 if free else 0)
+        A = np.zeros((m, m))
+        rhs = np.zeros(m)
+        A[:N, :N] = ku * nx[:, None] + kv * ny[:, None]
+        A[:N, N] = ku_new * nx + kv_new * ny
+        A[N, : N + 1] = 1.0
+        rhs[N] = -wake_circ
+        if not free:
+            rhs[:N] = (cu - uw) * nx + (cv - vw) * ny
+        else:
+            g = newton.velocity_guess
+            su, sv = cu - g[0], cv - g[1]  # shape velocities at the collocation points
+            rhs[:N] = (su - uw) * nx + (sv - vw) * ny
+            A[:N, N + 1] = -nx
+            A[:N, N + 2] = -ny
+            # Pressure force, linear in Gamma with the slip velocity lagged:
+            # load_j = rho (ell_j (w_now mu_j + hist_j) - slip_j G_j),
+            # mu = C Gamma (C_jk = -1 for k <= j), G = S Gamma (the node shares).
+            C = -np.tri(N)
+            S = 0.5 * (np.eye(N) + np.eye(N, k=1))
+            S[0, 0] = 1.0
+            hist = sum(w * p.mu for w, p in zip(weights[:-1], past, strict=True))
+            slip = newton.slip if newton.slip is not None else past[-1].slip
+            for k, n_dir in enumerate((nx, ny)):
+                row = N + 1 + k
+                A[row, :N] = -self.rho * (w_now * (ell * n_dir) @ C - (slip * n_dir) @ S)
+                A[row, row] = newton.mass * w_now
+                rhs[row] = (
+                    -newton.mass * newton.velocity_history[k]
+                    + self.rho * (ell * n_dir) @ hist
+                    + newton.extra_force[k]
+                )
+            if not newton.lateral_free:
+                A[N + 2] = 0.0
+                A[N + 2, N + 2] = 1.0
+                rhs[N + 2] = 0.0
+            A[N + 1, N + 1] -= newton.drag_slope
+            rhs[N + 1] += newton.drag_force - newton.drag_slope * g[0]
+        z = np.linalg.solve(A, rhs)
         gamma = np.zeros(N + 1)
-        gamma[:N] = sol[:N]
+        gamma[:N] = z[:N]
         gamma_new = -(gamma.sum() + wake_circ)  # Kelvin to round-off
+        velocity = None
+        if free:
+            velocity = z[N + 1 : N + 3].copy()
+            cu = su + velocity[0]
+            cv = sv + velocity[1]
 
         # Pressure force on each panel.
         mu = -np.cumsum(gamma[:N])
-        past = self.history[-BACKWARD_ORDER:]
-        weights = backward_weights(tuple(p.t for p in past) + (t,))
-        dmu = weights[-1] * mu + sum(w * p.mu for w, p in zip(weights[:-1], past, strict=True))
-        um = ku @ gamma[:N] + ku_new[:, 0] * gamma_new + uw
-        vm = kv @ gamma[:N] + kv_new[:, 0] * gamma_new + vw
+        dmu = w_now * mu + sum(w * p.mu for w, p in zip(weights[:-1], past, strict=True))
+        um = ku @ gamma[:N] + ku_new * gamma_new + uw
+        vm = kv @ gamma[:N] + kv_new * gamma_new + vw
         share = 0.5 * (gamma[:-1] + gamma[1:])  # each node's vortex split over its two panels
         share[0] += 0.5 * gamma[0]  # the head node has one panel only
         slip = (um - cu) * tx + (vm - cv) * ty
@@ -375,23 +504,46 @@ class VortexFlow:
 
         imp = self.rho * (
             np.array([gamma @ body.y + gamma_new * y_new, -(gamma @ body.x + gamma_new * x_new)])
-            + self.wake.impulse()
+            + self.wake.impulse(x_att, y_att)
         )
-        f_i = -(
-            weights[-1] * imp + sum(w * p.impulse for w, p in zip(weights[:-1], past, strict=True))
-        )
+        f_i = -(w_now * imp + sum(w * p.impulse for w, p in zip(weights[:-1], past, strict=True)))
         d = f_i - f_p
         along = d[0] * tx[0] + d[1] * ty[0]
         suction = np.array([along * tx[0], along * ty[0]])
-        return FlowSolution(t, gamma, gamma_new, x_new, y_new, mu, f_p, f_i, suction, imp, load)
+        return FlowSolution(
+            t,
+            gamma,
+            gamma_new,
+            x_new,
+            y_new,
+            mu,
+            f_p,
+            f_i,
+            suction,
+            imp,
+            load,
+            slip,
+            velocity,
+            np.append(xi_att, s0 + 0.5 * seg),
+            np.append(x_att, x_new),
+            np.append(y_att, y_new),
+            0.5 * ell[-1],
+        )
 
     def commit(self, body: BodyState, sol: FlowSolution) -> None:
         """Accept a solution: add its shed vortex to the wake, freeze the far wake, keep history."""
         w = self.wake
         if w.n == w.x.shape[0]:
             w.grow()
-        w.x[w.n], w.y[w.n], w.gamma[w.n] = sol.x_new, sol.y_new, sol.gamma_new
+        w.gamma[w.n] = sol.gamma_new
+        w.age[w.n] = 0
         w.n += 1
+        att = slice(w.n - sol.attached_xi.shape[0], w.n)
+        w.x[att], w.y[att] = sol.attached_x, sol.attached_y
+        # Those now past the tail node are released into the free wake (history starts afresh).
+        keep = sol.attached_xi < sol.tail_xi
+        w.attached_xi = sol.attached_xi[keep].tolist()
+        self._last_dt2 = self._last_dt
         self._last_dt = sol.t - self.history[-1].t
         self.history = self.history[-BACKWARD_ORDER + 1 :] + [sol] if BACKWARD_ORDER > 1 else [sol]
         self._body = body
@@ -400,12 +552,13 @@ class VortexFlow:
         self._u_tail = self._fluid_velocity_at_tail(body, sol.gamma)
 
     _last_dt: float | None = None
+    _last_dt2: float | None = None
 
     def _freeze_far_wake(self, body: BodyState) -> None:
         w = self.wake
         limit = body.x[-1] - self.wake_cutoff
         i = w.first_active
-        while i < w.n - 1 and w.x[i] < limit:
+        while i < w.n - len(w.attached_xi) and w.x[i] < limit:
             w.frozen_circulation += w.gamma[i]
             w.frozen_impulse += (w.gamma[i] * w.y[i], -w.gamma[i] * w.x[i])
             i += 1

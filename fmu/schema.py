@@ -11,8 +11,8 @@ spec by :class:`Spec`. Every error names the field, the value and the allowed ra
 from __future__ import annotations
 
 import hashlib
-import math
 import json
+import math
 from typing import Annotated, Literal
 
 from pydantic import (
@@ -20,8 +20,8 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Discriminator,
-    Tag,
     Field,
+    Tag,
     field_validator,
     model_validator,
 )
@@ -198,9 +198,7 @@ class TowedMotion(_Model):
     )
 
 
-Motion = Annotated[
-    Annotated[FreeMotion, Tag("free")] | Annotated[TowedMotion, Tag("towed")], _tag("free")
-]
+Motion = Annotated[Annotated[FreeMotion, Tag("free")] | Annotated[TowedMotion, Tag("towed")], _tag("free")]
 
 
 class Numerics(_Model):

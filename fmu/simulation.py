@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .gaits import RigidPlate, TravellingWave
-from .panel import BodyState, FlowSolution, VortexFlow
+from .panel import BACKWARD_ORDER, BodyState, FlowSolution, Newton, VortexFlow, backward_weights
 from .schema import Spec
 
 RECORD_FIELDS = (
@@ -41,6 +41,25 @@ RECORD_FIELDS = (
     "bound_circulation",  # m^2/s
     "total_circulation",  # bound + wake, zero by Kelvin
 )
+
+
+NEWTON_TOL = 1e-10
+NEWTON_MAX_ITER = 60
+
+
+def parasitic_drag(sim: Simulation, U: float) -> tuple[float, float]:
+    """Parasitic drag along x on a body moving at U (N/m), and its derivative dF/dU.
+
+    F_D = -0.5 rho (2L) U |U| (C_P + C_F), C_F = (4/3) alpha / sqrt(|U| L / nu); the friction part
+    is -(4/3) alpha rho sqrt(nu L) U |U|^(1/2), finite (and C^1) as U -> 0.
+    """
+    rho, L, nu = sim.spec.fluid.density, sim.spec.body.length, sim.spec.fluid.viscosity
+    cp, alpha = sim.inputs.cp, sim.inputs.alpha
+    a = abs(U)
+    k_f = (4.0 / 3.0) * alpha * rho * math.sqrt(nu * L)
+    force = -rho * L * cp * U * a - k_f * U * math.sqrt(a)
+    slope = -2.0 * rho * L * cp * a - 1.5 * k_f * math.sqrt(a)
+    return force, slope
 
 
 class SimulationFailed(RuntimeError):
@@ -89,15 +108,14 @@ class Simulation:
         self.steps = 0
         self._rec: dict[str, list[float]] = {k: [] for k in RECORD_FIELDS}
         self.solution: FlowSolution | None = None
+        self._motion: list[tuple[np.ndarray, np.ndarray]] = []  # (position, velocity), last few
 
     # -- inputs ---------------------------------------------------------------------------------
     def set_inputs(self, **changes: float) -> None:
         """Change amplitude (m), frequency (Hz), cp or alpha from the next step on."""
         unknown = set(changes) - {"amplitude", "frequency", "cp", "alpha"}
         if unknown:
-            raise KeyError(
-                f"unknown inputs {sorted(unknown)}; allowed: amplitude, frequency, cp, alpha"
-            )
+            raise KeyError(f"unknown inputs {sorted(unknown)}; allowed: amplitude, frequency, cp, alpha")
         self.inputs = replace(self.inputs, **changes)
         if "amplitude" in changes:
             field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
@@ -129,8 +147,52 @@ class Simulation:
             body = self.body_state(theta, position, velocity)
             sol = self.flow.solve(body, t)
         else:
-            raise NotImplementedError("free swimming comes with the Newton coupling")
+            self.flow.convect_wake(h)
+            position, velocity, body, sol = self._newton_step(t, theta)
         self._accept(t, theta, position, velocity, body, sol)
+
+    def _newton_step(self, t: float, theta: float):
+        """Solve flow and Newton's law together at time t (fixed-point on the lagged terms).
+
+        Backward differences of the same order as the flow's give dU/dt and dX/dt = U. The
+        iteration stops once the velocity changes by < NEWTON_TOL of its scale; it converges in a
+        few iterations because the added-mass coupling (the stiff part) is inside the linear solve.
+        """
+        past = self.flow.history[-BACKWARD_ORDER:]
+        times = tuple(p.t for p in past) + (t,)
+        w = backward_weights(times)
+        hist = self._motion[-len(past) :]
+        vel_hist = sum(wi * m[1] for wi, m in zip(w[:-1], hist, strict=True))
+        pos_hist = sum(wi * m[0] for wi, m in zip(w[:-1], hist, strict=True))
+        lateral_free = isinstance(self.gait, TravellingWave)
+        guess = self.velocity.copy()
+        slip = None
+        extra = np.zeros(2)
+        scale = max(float(np.abs(guess).max()), self.inputs.frequency * self.spec.body.length)
+        for _ in range(NEWTON_MAX_ITER):
+            position = (guess - pos_hist) / w[-1]
+            body = self.body_state(theta, position, guess)
+            drag, slope = parasitic_drag(self, guess[0])
+            newton = Newton(self.spec.body.mass, vel_hist, guess, drag, slope, extra, slip, lateral_free)
+            sol = self.flow.solve(body, t, newton)
+            new = sol.velocity
+            change = float(np.abs(new - guess).max())
+            slip = sol.slip
+            if self.spec.numerics.leading_edge_suction:
+                extra = sol.suction
+            guess = new
+            if not np.isfinite(change):
+                break
+            if change <= NEWTON_TOL * max(scale, float(np.abs(new).max())):
+                position = (guess - pos_hist) / w[-1]
+                body = self.body_state(theta, position, guess)
+                return position, guess, body, sol
+        self.status = "failed"
+        self.failure = (
+            f"Newton coupling did not converge at t = {t:.6g} s (velocity change {change:.3g} m/s "
+            f"after {NEWTON_MAX_ITER} iterations)"
+        )
+        raise SimulationFailed(self.failure)
 
     def advance(self, duration: float) -> None:
         """Advance by ``duration`` seconds in solver steps, the last one shortened to land exactly."""
@@ -143,6 +205,7 @@ class Simulation:
         sol = self.flow.start(body, self.t)
         self.status = "running"
         self.solution = sol
+        self._motion = [(self.position.copy(), self.velocity.copy())]
         self._record(sol)
 
     def _accept(self, t, theta, position, velocity, body, sol) -> None:
@@ -154,6 +217,7 @@ class Simulation:
         self.t, self.theta, self.position, self.velocity = t, theta, position, velocity
         self.solution = sol
         self.steps += 1
+        self._motion = self._motion[-(BACKWARD_ORDER - 1) :] + [(position.copy(), velocity.copy())]
         self._record(sol)
 
     def hydrodynamic_force(self, sol: FlowSolution) -> np.ndarray:
@@ -180,7 +244,7 @@ class Simulation:
             sol.force_impulse[1],
             sol.suction[0],
             sol.suction[1],
-            0.0,
+            -parasitic_drag(self, self.velocity[0])[0],
             sol.bound_circulation,
             self.flow.total_circulation() if self.steps else sol.gamma.sum(),
         )

@@ -53,7 +53,6 @@ def run(spec: Spec, progress: Progress | None = None, initial_speed: float | Non
     t_wall = time.perf_counter()
     sim = Simulation(spec, initial_speed=initial_speed)
     n = spec.numerics.steps_per_period
-    T = spec.period
     means: list[float] = []
     residual = math.inf
     calm = 0
@@ -71,16 +70,12 @@ def run(spec: Spec, progress: Progress | None = None, initial_speed: float | Non
                 residual = abs(means[-1] - means[-2]) / scale
                 calm = calm + 1 if residual < spec.numerics.tolerance else 0
             if progress is not None:
-                progress(
-                    (k + 1) / spec.numerics.max_periods, f"period {k + 1}: residual {residual:.2e}"
-                )
+                progress((k + 1) / spec.numerics.max_periods, f"period {k + 1}: residual {residual:.2e}")
             if k + 1 >= MIN_PERIODS and calm >= STEADY_PERIODS:
                 break
     except SimulationFailed as exc:
         failure = str(exc)
-    return summarise(
-        sim, means, residual, calm >= STEADY_PERIODS and failure is None, failure, t_wall
-    )
+    return summarise(sim, means, residual, calm >= STEADY_PERIODS and failure is None, failure, t_wall)
 
 
 def summarise(

@@ -40,9 +40,7 @@ def theodorsen_lift(
     h, hd, hdd = -y, -1j * w * y, w * w * y
     ad, add = 1j * w * al, -w * w * al
     non_circ = math.pi * density * b * b * (hdd + speed * ad - b * a * add)
-    circ = (
-        2.0 * math.pi * density * speed * b * theodorsen(k) * (hd + speed * al + b * (0.5 - a) * ad)
-    )
+    circ = 2.0 * math.pi * density * speed * b * theodorsen(k) * (hd + speed * al + b * (0.5 - a) * ad)
     del h
     return complex(non_circ + circ)
 

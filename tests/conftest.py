@@ -19,9 +19,7 @@ def plate_spec(k, heave=0.01, pitch=0.0, phase=90.0, pivot=0.25, panels=40, spp=
     num.update(numerics)
     return Spec.model_validate(
         dict(
-            gait=dict(
-                type="heave_pitch", heave=heave, pitch=pitch, phase=phase, pivot=pivot, frequency=f
-            ),
+            gait=dict(type="heave_pitch", heave=heave, pitch=pitch, phase=phase, pivot=pivot, frequency=f),
             body=dict(length=1.0),
             motion=dict(type="towed", speed=1.0),
             numerics=num,

@@ -19,8 +19,22 @@ def test_towed_simulate_prints_one_json_document_with_the_towed_fields():
     p = run_cli("simulate", "--towed-speed", "0.7", "--max-periods", "8", "--tolerance", "0.01", "--json")
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)  # exactly one document: json.loads refuses trailing data
-    for key in ("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods", "converged",
-                "residual", "spec", "version", "thrust_coefficient", "lift_coefficient_amplitude"):
+    for key in (
+        "St",
+        "Re",
+        "Sw",
+        "A_star",
+        "U",
+        "thrust",
+        "drag",
+        "periods",
+        "converged",
+        "residual",
+        "spec",
+        "version",
+        "thrust_coefficient",
+        "lift_coefficient_amplitude",
+    ):
         assert key in doc
     assert doc["U"] == pytest.approx(0.7)
     assert doc["St"] == pytest.approx(1.0 * 0.2 / 0.7)

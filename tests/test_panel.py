@@ -11,7 +11,7 @@ import pytest
 from conftest import RHO, harmonic, last_period, plate_spec, run_periods
 
 from fmu.gaits import RigidPlate
-from fmu.panel import BodyState, VortexFlow, shed_offset
+from fmu.panel import BodyState, VortexFlow, segment_influence, shed_segment
 from fmu.schema import Spec
 from fmu.theory import (
     added_mass_normal,
@@ -25,9 +25,7 @@ from fmu.theory import (
 def test_kelvin_total_circulation_is_zero_every_step():
     """Bound + wake circulation = 0 to 1e-12 of the largest bound circulation, every step."""
     for spec in (
-        Spec.model_validate(
-            {"motion": {"type": "towed", "speed": 0.7}, "numerics": {"wake_cutoff": 2.0}}
-        ),
+        Spec.model_validate({"motion": {"type": "towed", "speed": 0.7}, "numerics": {"wake_cutoff": 2.0}}),
         plate_spec(1.0, heave=0.05, pitch=5.0, panels=20, spp=40),
     ):
         sim = run_periods(spec, 12)
@@ -53,7 +51,8 @@ def test_added_mass_of_a_plate_converges_to_rho_pi_c2_over_4(panels):
     assert abs(sol.impulse[0]) < 1e-12
 
 
-def wagner_run(panels, alpha=math.radians(1.0), steps_per_chord=None, s_end=40.0):
+def wagner_run(panels, alpha_deg=1.0, steps_per_chord=None, s_end=40.0):
+    alpha = math.radians(alpha_deg)
     c, U = 1.0, 1.0
     dt = (steps_per_chord and c / steps_per_chord) or 1.0 / panels
     plate = RigidPlate(c, 0.0, 0.0, 0.0, 0.5, panels, incidence=alpha)
@@ -99,14 +98,27 @@ def test_wagner_error_shrinks_with_panels():
     assert errs[1] < 0.65 * errs[0]
 
 
-def test_shed_offset_solves_the_lattice_condition():
+def test_shed_segment_solves_the_lattice_condition():
+    """The start s0 of the newest sheet segment solves its consistency condition, and tends to
+    ell exp(digamma(1/2)) as the segment shrinks."""
     from scipy.special import digamma
 
-    for h in (1e-4, 0.05, 0.3, 1.0, 3.0):
-        d = shed_offset(1.0, h)
-        assert digamma(d / h) == pytest.approx(digamma(0.5) + math.log(1.0 / h), abs=1e-10)
-    assert shed_offset(1.0, 1.0) == pytest.approx(0.5)  # the lattice just continues
-    assert shed_offset(1.0, 1e-9) == pytest.approx(math.exp(-np.euler_gamma) / 4, rel=1e-6)
+    for h in (1e-4, 0.05, 0.3, 1.0, 3.0, 30.0):
+        b = shed_segment(1.0, h) / h
+        lhs = digamma(b + 1.5) - math.log1p(1 / b)
+        assert lhs == pytest.approx(digamma(0.5) + math.log(1.0 / h), abs=1e-10)
+    assert shed_segment(1.0, 1e-12) == pytest.approx(math.exp(digamma(0.5)), rel=1e-12)
+
+
+def test_segment_influence_is_the_integral_of_point_vortices():
+    from fmu.kernels import influence
+
+    px, py = np.array([0.3, -0.2]), np.array([0.1, 0.05])
+    u, v = segment_influence(px, py, 0.0, 0.0, 0.6, 0.8, 0.5)
+    s = (np.arange(20000) + 0.5) / 20000 * 0.5
+    ku, kv = influence(px, py, 0.6 * s, 0.8 * s, 0.0)
+    np.testing.assert_allclose(u, ku.mean(axis=1), rtol=1e-7)
+    np.testing.assert_allclose(v, kv.mean(axis=1), rtol=1e-7)
 
 
 @pytest.mark.parametrize("k", [0.25, 0.5, 1.0, 2.0])
@@ -115,7 +127,7 @@ def test_theodorsen_lift_amplitude_and_phase(k, motion):
     """Lift of a heaving or pitching plate (h0/c = 0.01 or 1 degree about the quarter chord):
     amplitude within 2 % and phase within 2 degrees of Theodorsen, after the start has decayed."""
     heave, pitch = (0.01, 0.0) if motion == "heave" else (0.0, 1.0)
-    spec = plate_spec(k, heave=heave, pitch=pitch, phase=0.0, panels=40, spp=80)
+    spec = plate_spec(k, heave=heave, pitch=pitch, phase=0.0, panels=80, spp=40)
     sim = run_periods(spec, 8)
     got = harmonic(sim, "lateral_force")
     exact = theodorsen_lift(k, 1.0, 1.0, RHO, heave, math.radians(pitch), 0.25)
@@ -159,9 +171,7 @@ def test_impulse_normal_force_equals_pressure_force_on_a_plate():
 
 
 def _across_head_tangent(panels):
-    spec = Spec.model_validate(
-        {"motion": {"type": "towed", "speed": 0.7}, "numerics": {"panels": panels}}
-    )
+    spec = Spec.model_validate({"motion": {"type": "towed", "speed": 0.7}, "numerics": {"panels": panels}})
     sim = run_periods(spec, 3)
     r = sim.records()
     n = spec.numerics.steps_per_period
