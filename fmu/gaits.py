@@ -17,6 +17,8 @@ from functools import cached_property
 
 import numpy as np
 
+from .kernels import wave_shape
+
 # Gauss-Legendre nodes on [0, 1]: the spine integrals are smooth, 8 points per panel reach round-off.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 _GL_X = 0.5 * (_GL_X + 1.0)
@@ -60,25 +62,6 @@ class TravellingWave:
         k = 2.0 * math.pi / self.wavelength
         return B * math.hypot(1.0 / self.length, (1.0 + self.epsilon) * k)
 
-    def _slope(self, s: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:
-        """dy/ds and its theta-derivative at arc lengths s."""
-        L, eps = self.length, self.epsilon
-        B = 0.5 * self.amplitude / (1.0 + eps)
-        k = 2.0 * math.pi / self.wavelength
-        ph = k * s - theta
-        env = s / L + eps
-        dy = B * (np.sin(ph) / L + env * k * np.cos(ph))
-        dy_dth = B * (-np.cos(ph) / L + env * k * np.sin(ph))
-        return dy, dy_dth
-
-    def lateral(self, s: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:
-        """y(s) and dy/dtheta at arc lengths s."""
-        L, eps = self.length, self.epsilon
-        B = 0.5 * self.amplitude / (1.0 + eps)
-        ph = 2.0 * math.pi * s / self.wavelength - theta
-        env = s / L + eps
-        return B * env * np.sin(ph), -B * env * np.cos(ph)
-
     @cached_property
     def _grid(self) -> tuple[np.ndarray, ...]:
         """Quadrature of the spine integrals: Gauss points per node interval (L/2 made a break
@@ -92,27 +75,21 @@ class TravellingWave:
         return sq, w, np.searchsorted(breaks, nodes), int(np.searchsorted(breaks, 0.5 * L)), nodes
 
     def shape(self, theta: float, omega: float) -> tuple[np.ndarray, ...]:
-        """x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds' and d/dtheta of it = int_0^s y' y'_th / sqrt(...);
-        the arc-length mean uses int_0^L (x - x(0)) ds = -int_0^L (L - s) sqrt(1 - y'^2) ds."""
-        L = self.length
         sq, w, i_nodes, i_mid, s = self._grid
-        dy, dy_dth = self._slope(sq, theta)
-        c = np.sqrt(1.0 - dy * dy)
-        g = dy * dy_dth / c
-        x_all = np.concatenate(([0.0], np.cumsum(-(c * w).sum(axis=1))))
-        xth_all = np.concatenate(([0.0], np.cumsum((g * w).sum(axis=1))))
-        x, x_th = x_all[i_nodes], xth_all[i_nodes]
-        y, y_th = self.lateral(s, theta)
-        if self.com == "midpoint":
-            x_ref, xth_ref = x_all[i_mid], xth_all[i_mid]
-            y_ref, yth_ref = self.lateral(np.array([0.5 * L]), theta)
-            y_ref, yth_ref = float(y_ref[0]), float(yth_ref[0])
-        else:
-            x_ref = -((L - sq) * c * w).sum() / L
-            xth_ref = ((L - sq) * g * w).sum() / L
-            yq, yq_th = self.lateral(sq, theta)
-            y_ref, yth_ref = (yq * w).sum() / L, (yq_th * w).sum() / L
-        return x - x_ref, y - y_ref, omega * (x_th - xth_ref), omega * (y_th - yth_ref)
+        return wave_shape(
+            sq,
+            w,
+            s,
+            i_nodes,
+            i_mid,
+            self.amplitude,
+            self.wavelength,
+            self.epsilon,
+            self.length,
+            theta,
+            omega,
+            self.com == "centroid",
+        )
 
 
 @dataclass(frozen=True)

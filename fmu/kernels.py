@@ -12,10 +12,14 @@ the compiled code across processes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 INV_2PI = 1.0 / (2.0 * np.pi)
+_DIGAMMA_HALF = -0.5772156649015329 - 2.0 * math.log(2.0)
+_SHEET_START = math.exp(-0.5772156649015329) / 4.0  # exp(digamma(1/2))
 _JIT = dict(cache=True, fastmath=True, error_model="numpy", nogil=True)
 
 
@@ -92,3 +96,289 @@ def add_multipole_velocity(tx, ty, xc, yc, coef, out_u, out_v):  # pragma: no co
         w *= -1j * INV_2PI
         out_u[i] += w.real
         out_v[i] -= w.imag
+
+
+@njit(**_JIT)
+def solve_dense(A, b):  # pragma: no cover - jitted
+    """x with A x = b (LU with partial pivoting, LAPACK through numba): no Python overhead."""
+    return np.linalg.solve(A, b)
+
+
+@njit(**_JIT)
+def segment_velocity(px, py, xa, ya, ex, ey, h):  # pragma: no cover - jitted
+    """Velocity per unit circulation at points p of a uniform vortex segment from a along e, length h.
+
+    u - i v = -i / (2 pi h e) ln((z - a) / (z - a - h e)); it tends to a point vortex far away.
+    """
+    n = px.shape[0]
+    u = np.empty(n)
+    v = np.empty(n)
+    e = complex(ex, ey)
+    za = complex(xa, ya)
+    zb = za + h * e
+    c = -1j * INV_2PI / (h * e)
+    for i in range(n):
+        z = complex(px[i], py[i])
+        w = c * np.log((z - za) / (z - zb))
+        u[i] = w.real
+        v[i] = -w.imag
+    return u, v
+
+
+@njit(**_JIT)
+def wave_shape(s_q, w_q, s_nodes, i_nodes, i_mid, amp, lam, eps, length, theta, omega, centroid):
+    """Spine of the travelling wave relative to its reference point: x, y, u, v at the nodes.
+
+    y = B (s/L + eps) sin(k s - theta), B = A / (2 (1 + eps)), k = 2 pi / lambda;
+    x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds'; dx/dtheta = int_0^s y' y'_theta / sqrt(1 - y'^2).
+    s_q, w_q: Gauss points and weights per break interval (rows); i_nodes / i_mid: indices of the
+    nodes and of s = L/2 among the break points. Velocities are omega * d/dtheta.
+    """
+    B = 0.5 * amp / (1.0 + eps)
+    k = 2.0 * np.pi / lam
+    nb = s_q.shape[0]
+    x_all = np.zeros(nb + 1)
+    xt_all = np.zeros(nb + 1)
+    xm = 0.0
+    xtm = 0.0
+    ym = 0.0
+    ytm = 0.0
+    for i in range(nb):
+        ax = 0.0
+        at = 0.0
+        for j in range(s_q.shape[1]):
+            s = s_q[i, j]
+            ph = k * s - theta
+            env = s / length + eps
+            sn = np.sin(ph)
+            cs = np.cos(ph)
+            dy = B * (sn / length + env * k * cs)
+            dyt = B * (-cs / length + env * k * sn)
+            c = np.sqrt(1.0 - dy * dy)
+            g = dy * dyt / c
+            wq = w_q[i, j]
+            ax -= c * wq
+            at += g * wq
+            if centroid:
+                xm -= (length - s) * c * wq
+                xtm += (length - s) * g * wq
+                ym += B * env * sn * wq
+                ytm -= B * env * cs * wq
+        x_all[i + 1] = x_all[i] + ax
+        xt_all[i + 1] = xt_all[i] + at
+    if centroid:
+        x_ref, xt_ref, y_ref, yt_ref = xm / length, xtm / length, ym / length, ytm / length
+    else:
+        s = 0.5 * length
+        ph = k * s - theta
+        env = s / length + eps
+        x_ref, xt_ref = x_all[i_mid], xt_all[i_mid]
+        y_ref, yt_ref = B * env * np.sin(ph), -B * env * np.cos(ph)
+    n = s_nodes.shape[0]
+    x = np.empty(n)
+    y = np.empty(n)
+    u = np.empty(n)
+    v = np.empty(n)
+    for m in range(n):
+        s = s_nodes[m]
+        ph = k * s - theta
+        env = s / length + eps
+        x[m] = x_all[i_nodes[m]] - x_ref
+        y[m] = B * env * np.sin(ph) - y_ref
+        u[m] = omega * (xt_all[i_nodes[m]] - xt_ref)
+        v[m] = omega * (-B * env * np.cos(ph) - yt_ref)
+    return x, y, u, v
+
+
+@njit(**_JIT)
+def panel_solve(
+    bx,
+    by,
+    bu,
+    bv,
+    gu,
+    gv,
+    uw,
+    vw,
+    xa,
+    ya,
+    seg,
+    x_new,
+    y_new,
+    wake_circ,
+    w_now,
+    mu_hist,
+    rho,
+    free,
+    lateral_free,
+    mass,
+    vel_hist,
+    extra,
+    drag_force,
+    drag_slope,
+    slip_in,
+):  # pragma: no cover - jitted
+    """One flow solve (see panel.VortexFlow.solve for the physics), returning
+    (gamma[N+1], gamma_new, velocity[2], mu[N], slip[N], load[N], F_pressure[2]).
+
+    Unknowns: node vortices Gamma_0..N-1, the shed segment's circulation and, when ``free``, the
+    reference velocity (U, V). Rows: no penetration at the N collocation points, Kelvin, and
+    Newton's law M (w_now U + vel_hist) = F_pressure(Gamma; slip_in lagged) + extra + F_drag.
+    (gu, gv): the velocity guess included in the node velocities bu, bv (free case only).
+    """
+    N = bx.shape[0] - 1
+    ell = np.empty(N)
+    tx = np.empty(N)
+    ty = np.empty(N)
+    cx = np.empty(N)
+    cy = np.empty(N)
+    su = np.empty(N)
+    sv = np.empty(N)
+    for j in range(N):
+        dx = bx[j + 1] - bx[j]
+        dy = by[j + 1] - by[j]
+        ell[j] = np.sqrt(dx * dx + dy * dy)
+        tx[j] = dx / ell[j]
+        ty[j] = dy / ell[j]
+        cx[j] = 0.5 * (bx[j + 1] + bx[j])
+        cy[j] = 0.5 * (by[j + 1] + by[j])
+        su[j] = 0.5 * (bu[j + 1] + bu[j]) - gu  # shape velocity (gu = gv = 0 when towed)
+        sv[j] = 0.5 * (bv[j + 1] + bv[j]) - gv
+    nx = -ty
+    ny = tx
+    ku, kv = influence(cx, cy, bx[:N], by[:N], 0.0)
+    if seg > 1e-9 * ell[N - 1]:
+        kun, kvn = segment_velocity(cx, cy, xa, ya, tx[N - 1], ty[N - 1], seg)
+    else:
+        k1, k2 = influence(cx, cy, np.array([x_new]), np.array([y_new]), 0.0)
+        kun = k1[:, 0].copy()
+        kvn = k2[:, 0].copy()
+    m = N + 3 if free else N + 1
+    A = np.zeros((m, m))
+    rhs = np.zeros(m)
+    for i in range(N):
+        for j in range(N):
+            A[i, j] = ku[i, j] * nx[i] + kv[i, j] * ny[i]
+        A[i, N] = kun[i] * nx[i] + kvn[i] * ny[i]
+        rhs[i] = (su[i] - uw[i]) * nx[i] + (sv[i] - vw[i]) * ny[i]
+        A[N, i] = 1.0
+    A[N, N] = 1.0
+    rhs[N] = -wake_circ
+    if free:
+        for i in range(N):
+            A[i, N + 1] = -nx[i]
+            A[i, N + 2] = -ny[i]
+        # Pressure force linear in Gamma, slip lagged: load_j = rho (ell_j (w_now mu_j + hist_j)
+        # - slip_j G_j), mu_j = -sum_(k<=j) Gamma_k, G = node shares (head node: all on panel 0).
+        for k in range(2):
+            row = N + 1 + k
+            nd = nx if k == 0 else ny
+            # d/dGamma_i of sum_j ell_j nd_j mu_j = -sum_(j>=i) ell_j nd_j
+            acc = 0.0
+            for i in range(N - 1, -1, -1):
+                acc += ell[i] * nd[i]
+                A[row, i] = rho * w_now * acc
+            for j in range(N):
+                sn = slip_in[j] * nd[j]
+                if j == 0:
+                    A[row, 0] += rho * sn
+                    if N > 1:
+                        A[row, 1] += rho * 0.5 * sn
+                else:
+                    A[row, j] += rho * 0.5 * sn
+                    if j + 1 < N:
+                        A[row, j + 1] += rho * 0.5 * sn
+            A[row, row] = mass * w_now
+            r = -mass * vel_hist[k] + extra[k]
+            for j in range(N):
+                r += rho * ell[j] * nd[j] * mu_hist[j]
+            rhs[row] = r
+        if not lateral_free:
+            for j in range(m):
+                A[N + 2, j] = 0.0
+            A[N + 2, N + 2] = 1.0
+            rhs[N + 2] = 0.0
+        A[N + 1, N + 1] -= drag_slope
+        rhs[N + 1] += drag_force - drag_slope * gu
+    z = np.linalg.solve(A, rhs)
+    gamma = np.zeros(N + 1)
+    total = wake_circ
+    for j in range(N):
+        gamma[j] = z[j]
+        total += z[j]
+    gamma_new = -total  # Kelvin to round-off
+    vel = np.zeros(2)
+    if free:
+        vel[0] = z[N + 1]
+        vel[1] = z[N + 2]
+    mu = np.empty(N)
+    acc = 0.0
+    for j in range(N):
+        acc -= gamma[j]
+        mu[j] = acc
+    slip = np.empty(N)
+    load = np.empty(N)
+    fp = np.zeros(2)
+    for i in range(N):
+        um = uw[i] + kun[i] * gamma_new
+        vm = vw[i] + kvn[i] * gamma_new
+        for j in range(N):
+            um += ku[i, j] * gamma[j]
+            vm += kv[i, j] * gamma[j]
+        slip[i] = (um - su[i] - vel[0]) * tx[i] + (vm - sv[i] - vel[1]) * ty[i]
+        share = 0.5 * (gamma[i] + gamma[i + 1])
+        if i == 0:
+            share += 0.5 * gamma[0]
+        load[i] = rho * (ell[i] * (w_now * mu[i] + mu_hist[i]) - slip[i] * share)
+        fp[0] += load[i] * nx[i]
+        fp[1] += load[i] * ny[i]
+    return gamma, gamma_new, vel, mu, slip, load, fp
+
+
+@njit(**_JIT)
+def shed_segment(ell, h):  # pragma: no cover - jitted
+    """Where the sheet shed during the last step starts: its distance past the last collocation point.
+
+    The body is a lattice of node vortices (spacing ell, collocation half-way between). The sheet
+    shed during a step, of length h = (relative tangential speed at the tail) * dt, is one uniform
+    vortex segment [s0, s0 + h]; older wake vortices sit at the middles of their own segments,
+    s0 + (m + 1/2) h. A uniform vortex sheet that crosses the trailing edge must induce no normal
+    velocity at the last collocation point, or the discrete Kutta condition carries an O(1) error
+    that does not vanish as ell -> 0. Summing the upstream lattice, the segment and the downstream
+    lattice, with b = s0 / h:
+
+        digamma(b + 3/2) - ln(1 + 1/b) = digamma(1/2) + ln(ell / h),
+
+    whose root tends to s0 = ell exp(digamma(1/2)) = 0.1404 ell as h -> 0 (the sheet then starts
+    0.36 ell upstream of the tail node: the node-vortex lattice's effective trailing edge).
+    """
+    if h <= 1e-9 * ell:
+        return ell * _SHEET_START
+    target = _DIGAMMA_HALF + math.log(ell / h)
+    # Newton in log b: the left side increases monotonically from -inf to +inf.
+    lb = math.log(max(_SHEET_START * ell / h, 1e-6))
+    for _ in range(100):
+        b = math.exp(lb)
+        psi, psi1 = _digamma_trigamma(b + 1.5)
+        f = psi - math.log1p(1.0 / b) - target
+        df = b * (psi1 + 1.0 / (b * (b + 1.0)))
+        step = max(min(f / df, 2.0), -2.0)
+        lb -= step
+        if abs(step) < 1e-13:
+            break
+    return math.exp(lb) * h
+
+
+@njit(**_JIT)
+def _digamma_trigamma(x):  # pragma: no cover - jitted
+    """digamma(x) and trigamma(x) for x > 0: recurrence up to x >= 12, then the asymptotic series."""
+    psi = 0.0
+    psi1 = 0.0
+    while x < 12.0:
+        psi -= 1.0 / x
+        psi1 += 1.0 / (x * x)
+        x += 1.0
+    r = 1.0 / (x * x)
+    psi += math.log(x) - 0.5 / x - r * (1 / 12 - r * (1 / 120 - r * (1 / 252 - r / 240)))
+    psi1 += 1 / x + 0.5 * r + r / x * (1 / 6 - r * (1 / 30 - r * (1 / 42 - r / 30)))
+    return psi, psi1

@@ -35,6 +35,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -44,9 +45,12 @@ from .kernels import (
     add_multipole_velocity,
     influence,
     multipole_coefficients,
+    panel_solve,
+    shed_segment,
 )
 
 CLUSTER_SIZE = 64
+_ZERO2 = np.zeros(2)
 # Time derivatives of the doublets, the impulse and the body motion: backward differences through
 # this many past solutions (order 4). The thrust is a small difference of large lateral forces, so
 # the derivative's phase error matters: BDF2 moved the towed thrust by 4 % at 20 steps/period.
@@ -212,70 +216,22 @@ class Newton:
     lateral_free: bool = True  # False: V = 0 (a plate whose heave is prescribed)
 
 
-def shed_segment(ell: float, h: float) -> float:
-    """Where the sheet shed during the last step starts: its distance past the last collocation point.
-
-    The body is a lattice of node vortices (spacing ell, collocation half-way between). The sheet
-    shed during a step, of length h = (relative tangential speed at the tail) * dt, is one uniform
-    vortex segment [s0, s0 + h]; older wake vortices sit at the middles of their own segments,
-    s0 + (m + 1/2) h. A uniform vortex sheet that crosses the trailing edge must induce no normal
-    velocity at the last collocation point, or the discrete Kutta condition carries an O(1) error
-    that does not vanish as ell -> 0. Summing the upstream lattice, the segment and the downstream
-    lattice, with b = s0 / h:
-
-        digamma(b + 3/2) - ln(1 + 1/b) = digamma(1/2) + ln(ell / h),
-
-    whose root tends to s0 = ell exp(digamma(1/2)) = 0.1404 ell as h -> 0 (the sheet then starts
-    0.36 ell upstream of the tail node: the node-vortex lattice's effective trailing edge).
-    """
-    if h <= 1e-9 * ell:
-        return ell * _SHEET_START
-    target = _DIGAMMA_HALF + math.log(ell / h)
-    # Newton in log b: the left side increases monotonically from -inf to +inf.
-    lb = math.log(max(_SHEET_START * ell / h, 1e-6))
-    for _ in range(100):
-        b = math.exp(lb)
-        psi, psi1 = _digamma_trigamma(b + 1.5)
-        f = psi - math.log1p(1.0 / b) - target
-        df = b * (psi1 + 1.0 / (b * (b + 1.0)))
-        step = max(min(f / df, 2.0), -2.0)
-        lb -= step
-        if abs(step) < 1e-13:
-            break
-    return math.exp(lb) * h
-
-
-def segment_influence(px, py, xa, ya, ex, ey, h):
-    """Velocity per unit circulation at points p of a uniform vortex segment from a along e, length h.
-
-    u - i v = -i / (2 pi h e) ln((z - a) / (z - a - h e)); it tends to a point vortex far away.
-    """
-    e = complex(ex, ey)
-    z = px + 1j * py
-    za = complex(xa, ya)
-    w = (-1j / (2.0 * math.pi * h * e)) * np.log((z - za) / (z - za - h * e))
-    return w.real, -w.imag
-
-
-def _digamma_trigamma(x: float) -> tuple[float, float]:
-    """digamma(x) and trigamma(x) for x > 0: recurrence up to x >= 12, then the asymptotic series."""
-    psi = 0.0
-    psi1 = 0.0
-    while x < 12.0:
-        psi -= 1.0 / x
-        psi1 += 1.0 / (x * x)
-        x += 1.0
-    r = 1.0 / (x * x)
-    psi += math.log(x) - 0.5 / x - r * (1 / 12 - r * (1 / 120 - r * (1 / 252 - r / 240)))
-    psi1 += 1 / x + 0.5 * r + r / x * (1 / 6 - r * (1 / 30 - r * (1 / 42 - r / 30)))
-    return psi, psi1
-
-
-_DIGAMMA_HALF = -0.5772156649015329 - 2.0 * math.log(2.0)
-_SHEET_START = math.exp(-0.5772156649015329) / 4.0
-
-
 def backward_weights(times: tuple[float, ...]) -> np.ndarray:
+    """Weights w_i with f'(t_last) ~ sum_i w_i f(t_i) (see _backward_weights); cached by the
+    normalised step pattern, which is the same for every step of a uniform run."""
+    h = times[-1] - times[-2]
+    key = tuple(round((t - times[-1]) / h, 12) for t in times)
+    return _unit_backward_weights(key) / h
+
+
+@lru_cache(maxsize=256)
+def _unit_backward_weights(times: tuple[float, ...]) -> np.ndarray:
+    w = _backward_weights(times)
+    w.setflags(write=False)
+    return w
+
+
+def _backward_weights(times: tuple[float, ...]) -> np.ndarray:
     """Weights w_i with f'(t_last) ~ sum_i w_i f(t_i): the derivative of the Lagrange polynomial
     through all the points (backward differentiation of order len(times) - 1, any step sizes)."""
     t = np.asarray(times, dtype=float)
@@ -319,6 +275,17 @@ class VortexFlow:
         cu = 0.5 * (body.u[1:] + body.u[:-1])
         cv = 0.5 * (body.v[1:] + body.v[:-1])
         return ell, tx, ty, -ty, tx, cx, cy, cu, cv
+
+    def _stacks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Doublets and impulses of the committed history, one row each (for backward differences)."""
+        if self._stack_key != len(self.history) or self._stack_t != self.history[-1].t:
+            self._mu_stack = np.array([p.mu for p in self.history[-BACKWARD_ORDER:]])
+            self._imp_stack = np.array([p.impulse for p in self.history[-BACKWARD_ORDER:]])
+            self._stack_key, self._stack_t = len(self.history), self.history[-1].t
+        return self._mu_stack, self._imp_stack
+
+    _stack_key: int = -1
+    _stack_t: float = math.nan
 
     def _wake_velocity_at(
         self, px: np.ndarray, py: np.ndarray, delta2: float = 0.0, attached: bool = True
@@ -367,18 +334,19 @@ class VortexFlow:
             return
         u, v = self._velocities_at_free_wake()
         age = w.age[f]
+        m = age.shape[0]
+        # Ages never increase along the array (older vortices first): the young ones are a tail.
+        young1 = m - int(np.searchsorted(-age, -1, side="right"))  # vortices with age < 1
+        young2 = m - int(np.searchsorted(-age, -2, side="right"))  # vortices with age < 2
+        cu, c1, c2 = np.ones(m), np.zeros(m), np.zeros(m)
         h1, h2 = self._last_dt, self._last_dt2
-        cu = np.ones(age.shape[0])
-        c1 = np.zeros_like(cu)
-        c2 = np.zeros_like(cu)
         if h1:
             r = dt / h1
-            two = age >= 1
-            cu[two], c1[two] = 1.0 + 0.5 * r, -0.5 * r
+            cu[: m - young1], c1[: m - young1] = 1.0 + 0.5 * r, -0.5 * r
             uniform = h2 is not None and abs(h1 - dt) <= 1e-12 * dt and abs(h2 - dt) <= 1e-12 * dt
             if WAKE_ORDER >= 3 and uniform:
-                three = age >= 2
-                cu[three], c1[three], c2[three] = 23 / 12, -16 / 12, 5 / 12
+                old = slice(0, m - young2)
+                cu[old], c1[old], c2[old] = 23 / 12, -16 / 12, 5 / 12
         w.x[f] += dt * (cu * u + c1 * w.u_prev[f] + c2 * w.u_prev2[f])
         w.y[f] += dt * (cu * v + c1 * w.v_prev[f] + c2 * w.v_prev2[f])
         w.u_prev2[f] = w.u_prev[f]
@@ -412,104 +380,85 @@ class VortexFlow:
         Newton's law (see :class:`Newton`); ``body.u, body.v`` then hold the shape velocities plus
         ``newton.velocity_guess``, which only serves the placement of the shed vortex.
         """
-        N = body.panels
-        ell, tx, ty, nx, ny, cx, cy, cu, cv = self._panels(body)
         past = self.history[-BACKWARD_ORDER:]
         weights = backward_weights(tuple(p.t for p in past) + (t,))
         w_now = weights[-1]
+        mu_stack, imp_stack = self._stacks()
+        mu_hist = weights[:-1] @ mu_stack
+        x, y = body.x, body.y
+        # Tail panel: tangent, length, collocation point.
+        ex, ey = x[-1] - x[-2], y[-1] - y[-2]
+        ell_t = math.hypot(ex, ey)
+        ex, ey = ex / ell_t, ey / ell_t
+        cxt, cyt = 0.5 * (x[-1] + x[-2]), 0.5 * (y[-1] + y[-2])
 
         # The sheet shed during the step: a uniform segment [s0, s0 + seg] (see shed_segment).
         h = t - past[-1].t
-        q = (self._u_tail[0] - body.u[-1]) * tx[-1] + (self._u_tail[1] - body.v[-1]) * ty[-1]
+        q = (self._u_tail[0] - body.u[-1]) * ex + (self._u_tail[1] - body.v[-1]) * ey
         q = max(q, 0.0)  # never place it upstream onto the body
         seg = h * q
-        s0 = shed_segment(ell[-1], seg)
+        s0 = shed_segment(ell_t, seg)
         # Vortices still upstream of the tail node ride with the tail, one segment further per step.
-        xi_att = np.asarray(self.wake.attached_xi) + seg
-        x_att = cx[-1] + xi_att * tx[-1]
-        y_att = cy[-1] + xi_att * ty[-1]
+        n_att = len(self.wake.attached_xi)
+        xi_all = np.empty(n_att + 1)  # the attached ones, then the new segment's centre
+        xi_all[:n_att] = self.wake.attached_xi
+        xi_all[:n_att] += seg
+        xi_all[n_att] = s0 + 0.5 * seg
+        x_all = cxt + xi_all * ex
+        y_all = cyt + xi_all * ey
+        x_att, y_att = x_all[:n_att], y_all[:n_att]
         g_att = self.wake.gamma[self.wake.attached]
-        x_new = cx[-1] + (s0 + 0.5 * seg) * tx[-1]  # the segment's centre: its impulse and far field
-        y_new = cy[-1] + (s0 + 0.5 * seg) * ty[-1]
+        x_new = cxt + (s0 + 0.5 * seg) * ex  # the segment's centre: its impulse and far field
+        y_new = cyt + (s0 + 0.5 * seg) * ey
 
-        ku, kv = influence(cx, cy, body.x[:N], body.y[:N], 0.0)
-        if seg > 1e-9 * ell[-1]:
-            xa, ya = cx[-1] + s0 * tx[-1], cy[-1] + s0 * ty[-1]
-            ku_new, kv_new = segment_influence(cx, cy, xa, ya, tx[-1], ty[-1], seg)
-        else:
-            ku_new, kv_new = influence(cx, cy, np.array([x_new]), np.array([y_new]), 0.0)
-            ku_new, kv_new = ku_new, kv_new
+        cx = 0.5 * (x[1:] + x[:-1])
+        cy = 0.5 * (y[1:] + y[:-1])
         uw, vw = self._wake_velocity_at(cx, cy, attached=False)
         add_induced_velocity(cx, cy, x_att, y_att, g_att, 0.0, uw, vw)
         wake_circ = self.wake.total_circulation()
         free = newton is not None
-        m = N + 1 + (2 if free else 0)
-        A = np.zeros((m, m))
-        rhs = np.zeros(m)
-        A[:N, :N] = ku * nx[:, None] + kv * ny[:, None]
-        A[:N, N] = ku_new * nx + kv_new * ny
-        A[N, : N + 1] = 1.0
-        rhs[N] = -wake_circ
-        if not free:
-            rhs[:N] = (cu - uw) * nx + (cv - vw) * ny
-        else:
-            g = newton.velocity_guess
-            su, sv = cu - g[0], cv - g[1]  # shape velocities at the collocation points
-            rhs[:N] = (su - uw) * nx + (sv - vw) * ny
-            A[:N, N + 1] = -nx
-            A[:N, N + 2] = -ny
-            # Pressure force, linear in Gamma with the slip velocity lagged:
-            # load_j = rho (ell_j (w_now mu_j + hist_j) - slip_j G_j),
-            # mu = C Gamma (C_jk = -1 for k <= j), G = S Gamma (the node shares).
-            C = -np.tri(N)
-            S = 0.5 * (np.eye(N) + np.eye(N, k=1))
-            S[0, 0] = 1.0
-            hist = sum(w * p.mu for w, p in zip(weights[:-1], past, strict=True))
-            slip = newton.slip if newton.slip is not None else past[-1].slip
-            for k, n_dir in enumerate((nx, ny)):
-                row = N + 1 + k
-                A[row, :N] = -self.rho * (w_now * (ell * n_dir) @ C - (slip * n_dir) @ S)
-                A[row, row] = newton.mass * w_now
-                rhs[row] = (
-                    -newton.mass * newton.velocity_history[k]
-                    + self.rho * (ell * n_dir) @ hist
-                    + newton.extra_force[k]
-                )
-            if not newton.lateral_free:
-                A[N + 2] = 0.0
-                A[N + 2, N + 2] = 1.0
-                rhs[N + 2] = 0.0
-            A[N + 1, N + 1] -= newton.drag_slope
-            rhs[N + 1] += newton.drag_force - newton.drag_slope * g[0]
-        z = np.linalg.solve(A, rhs)
-        gamma = np.zeros(N + 1)
-        gamma[:N] = z[:N]
-        gamma_new = -(gamma.sum() + wake_circ)  # Kelvin to round-off
-        velocity = None
         if free:
-            velocity = z[N + 1 : N + 3].copy()
-            cu = su + velocity[0]
-            cv = sv + velocity[1]
-
-        # Pressure force on each panel.
-        mu = -np.cumsum(gamma[:N])
-        dmu = w_now * mu + sum(w * p.mu for w, p in zip(weights[:-1], past, strict=True))
-        um = ku @ gamma[:N] + ku_new * gamma_new + uw
-        vm = kv @ gamma[:N] + kv_new * gamma_new + vw
-        share = 0.5 * (gamma[:-1] + gamma[1:])  # each node's vortex split over its two panels
-        share[0] += 0.5 * gamma[0]  # the head node has one panel only
-        slip = (um - cu) * tx + (vm - cv) * ty
-        load = self.rho * (ell * dmu - slip * share)
-        f_p = np.array([load @ nx, load @ ny])
+            nw = newton
+            slip_in = nw.slip if nw.slip is not None else past[-1].slip
+            args = (True, nw.lateral_free, nw.mass, nw.velocity_history, nw.extra_force)
+            args += (nw.drag_force, nw.drag_slope, slip_in)
+            gu, gv = nw.velocity_guess
+        else:
+            args = (False, True, 0.0, _ZERO2, _ZERO2, 0.0, 0.0, past[-1].slip)
+            gu = gv = 0.0
+        gamma, gamma_new, vel, mu, slip, load, f_p = panel_solve(
+            x,
+            y,
+            body.u,
+            body.v,
+            gu,
+            gv,
+            uw,
+            vw,
+            cxt + s0 * ex,
+            cyt + s0 * ey,
+            seg,
+            x_new,
+            y_new,
+            wake_circ,
+            w_now,
+            mu_hist,
+            self.rho,
+            *args,
+        )
+        velocity = vel if free else None
+        tx0, ty0 = x[1] - x[0], y[1] - y[0]
+        norm0 = math.hypot(tx0, ty0)
+        tx0, ty0 = tx0 / norm0, ty0 / norm0
 
         imp = self.rho * (
             np.array([gamma @ body.y + gamma_new * y_new, -(gamma @ body.x + gamma_new * x_new)])
             + self.wake.impulse(x_att, y_att)
         )
-        f_i = -(w_now * imp + sum(w * p.impulse for w, p in zip(weights[:-1], past, strict=True)))
+        f_i = -(w_now * imp + weights[:-1] @ imp_stack)
         d = f_i - f_p
-        along = d[0] * tx[0] + d[1] * ty[0]
-        suction = np.array([along * tx[0], along * ty[0]])
+        along = d[0] * tx0 + d[1] * ty0
+        suction = np.array([along * tx0, along * ty0])
         return FlowSolution(
             t,
             gamma,
@@ -524,10 +473,10 @@ class VortexFlow:
             load,
             slip,
             velocity,
-            np.append(xi_att, s0 + 0.5 * seg),
-            np.append(x_att, x_new),
-            np.append(y_att, y_new),
-            0.5 * ell[-1],
+            xi_all,
+            x_all,
+            y_all,
+            0.5 * ell_t,
         )
 
     def commit(self, body: BodyState, sol: FlowSolution) -> None:

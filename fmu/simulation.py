@@ -106,7 +106,8 @@ class Simulation:
         self.status = "ready"
         self.failure: str | None = None
         self.steps = 0
-        self._rec: dict[str, list[float]] = {k: [] for k in RECORD_FIELDS}
+        self._rec = np.empty((1024, len(RECORD_FIELDS)))  # one row per recorded instant
+        self._n_rec = 0
         self.solution: FlowSolution | None = None
         self._motion: list[tuple[np.ndarray, np.ndarray]] = []  # (position, velocity), last few
 
@@ -248,9 +249,16 @@ class Simulation:
             sol.bound_circulation,
             self.flow.total_circulation() if self.steps else sol.gamma.sum(),
         )
-        for k, v in zip(RECORD_FIELDS, values, strict=True):
-            r[k].append(float(v))
+        if self._n_rec == r.shape[0]:
+            self._rec = r = np.concatenate((r, np.empty_like(r)))
+        r[self._n_rec] = values
+        self._n_rec += 1
 
     def records(self) -> dict[str, np.ndarray]:
         """Time series of every recorded quantity (see RECORD_FIELDS), one entry per step."""
-        return {k: np.asarray(v) for k, v in self._rec.items()}
+        r = self._rec[: self._n_rec]
+        return {k: r[:, i] for i, k in enumerate(RECORD_FIELDS)}
+
+    def record(self, name: str) -> np.ndarray:
+        """One recorded time series (a view; see RECORD_FIELDS)."""
+        return self._rec[: self._n_rec, RECORD_FIELDS.index(name)]

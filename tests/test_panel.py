@@ -11,7 +11,8 @@ import pytest
 from conftest import RHO, harmonic, last_period, plate_spec, run_periods
 
 from fmu.gaits import RigidPlate
-from fmu.panel import BodyState, VortexFlow, segment_influence, shed_segment
+from fmu.kernels import segment_velocity, shed_segment
+from fmu.panel import BodyState, VortexFlow
 from fmu.schema import Spec
 from fmu.theory import (
     added_mass_normal,
@@ -110,11 +111,11 @@ def test_shed_segment_solves_the_lattice_condition():
     assert shed_segment(1.0, 1e-12) == pytest.approx(math.exp(digamma(0.5)), rel=1e-12)
 
 
-def test_segment_influence_is_the_integral_of_point_vortices():
+def test_segment_velocity_is_the_integral_of_point_vortices():
     from fmu.kernels import influence
 
     px, py = np.array([0.3, -0.2]), np.array([0.1, 0.05])
-    u, v = segment_influence(px, py, 0.0, 0.0, 0.6, 0.8, 0.5)
+    u, v = segment_velocity(px, py, 0.0, 0.0, 0.6, 0.8, 0.5)
     s = (np.arange(20000) + 0.5) / 20000 * 0.5
     ku, kv = influence(px, py, 0.6 * s, 0.8 * s, 0.0)
     np.testing.assert_allclose(u, ku.mean(axis=1), rtol=1e-7)
