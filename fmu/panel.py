@@ -301,22 +301,52 @@ class VortexFlow:
         return u, v
 
     # -- the three verbs of a step -------------------------------------------------------------
-    def start(self, body: BodyState, t: float = 0.0) -> FlowSolution:
-        """Impulsive start: the non-circulatory flow (no wake, total circulation zero, no Kutta)."""
+    def start(
+        self, body: BodyState, t: float = 0.0, mass: float | None = None, lateral_free: bool = True
+    ) -> FlowSolution:
+        """Impulsive start: the non-circulatory flow (no wake, total circulation zero, no Kutta).
+
+        With ``mass`` (a free swimmer), the reference velocity jumps too, so that the impulsive
+        start conserves momentum: M (U0 - U_before, V0) + fluid impulse = 0, where ``body.u,
+        body.v`` hold the velocities before the start (a straight body moving along itself had no
+        fluid impulse). The solution's ``velocity`` holds (U0, V0).
+        """
         self.t = t
         N = body.panels
         ell, tx, ty, nx, ny, cx, cy, cu, cv = self._panels(body)
         ku, kv = influence(cx, cy, body.x, body.y, 0.0)
-        A = np.empty((N + 1, N + 1))
-        A[:N] = ku * nx[:, None] + kv * ny[:, None]
-        A[N] = 1.0
-        rhs = np.concatenate((cu * nx + cv * ny, [0.0]))
-        gamma = np.linalg.solve(A, rhs)
+        free = mass is not None
+        m = N + 3 if free else N + 1
+        A = np.zeros((m, m))
+        rhs = np.zeros(m)
+        A[:N, : N + 1] = ku * nx[:, None] + kv * ny[:, None]
+        A[N, : N + 1] = 1.0
+        rhs[:N] = cu * nx + cv * ny
+        velocity = None
+        if free:
+            # The body velocities given include the reference velocity before the start; the
+            # unknown jump (dU, dV) adds to them.
+            A[:N, N + 1] = -nx
+            A[:N, N + 2] = -ny
+            A[N + 1, : N + 1] = self.rho * body.y  # M dU + rho sum Gamma y = 0
+            A[N + 1, N + 1] = mass
+            A[N + 2, : N + 1] = -self.rho * body.x  # M dV - rho sum Gamma x = 0
+            A[N + 2, N + 2] = mass
+            if not lateral_free:
+                A[N + 2] = 0.0
+                A[N + 2, N + 2] = 1.0
+        z = np.linalg.solve(A, rhs)
+        gamma = z[: N + 1].copy()
         gamma[N] = -gamma[:N].sum()  # Kelvin to round-off
+        if free:
+            velocity = z[N + 1 : N + 3].copy()
+            body = BodyState(body.x, body.y, body.u + velocity[0], body.v + velocity[1])
         mu = -np.cumsum(gamma[:N])
         imp = self.rho * np.array([gamma @ body.y, -(gamma @ body.x)])
         zero = np.zeros(2)
-        sol = FlowSolution(t, gamma, 0.0, np.nan, np.nan, mu, zero, zero, zero, imp, np.zeros(N), np.zeros(N))
+        sol = FlowSolution(
+            t, gamma, 0.0, np.nan, np.nan, mu, zero, zero, zero, imp, np.zeros(N), np.zeros(N), velocity
+        )
         self.history = [sol]
         self._body = body
         self._u_tail = self._fluid_velocity_at_tail(body, gamma)

@@ -98,6 +98,7 @@ class Simulation:
         amp = spec.gait.amplitude if spec.gait.type == "wave" else spec.gait.heave
         self.inputs = Inputs(amp, spec.gait.frequency, spec.drag.cp, spec.drag.alpha)
         self.towed = spec.motion.type == "towed"
+        self.mass = spec.body.mass  # kg/m; the steady-state runner may lower it for a fast start
         u0 = spec.motion.speed if self.towed else (initial_speed or 0.0)
         self.t = 0.0
         self.theta = 0.0
@@ -174,7 +175,7 @@ class Simulation:
             position = (guess - pos_hist) / w[-1]
             body = self.body_state(theta, position, guess)
             drag, slope = parasitic_drag(self, guess[0])
-            newton = Newton(self.spec.body.mass, vel_hist, guess, drag, slope, extra, slip, lateral_free)
+            newton = Newton(self.mass, vel_hist, guess, drag, slope, extra, slip, lateral_free)
             sol = self.flow.solve(body, t, newton)
             new = sol.velocity
             change = float(np.abs(new - guess).max())
@@ -203,7 +204,12 @@ class Simulation:
 
     def _start(self) -> None:
         body = self.body_state(self.theta, self.position, self.velocity)
-        sol = self.flow.start(body, self.t)
+        if self.towed:
+            sol = self.flow.start(body, self.t)
+        else:
+            lateral_free = isinstance(self.gait, TravellingWave)
+            sol = self.flow.start(body, self.t, self.mass, lateral_free)
+            self.velocity = self.velocity + sol.velocity
         self.status = "running"
         self.solution = sol
         self._motion = [(self.position.copy(), self.velocity.copy())]

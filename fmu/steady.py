@@ -1,13 +1,23 @@
 """Run a simulation to its periodic steady state and summarise it (the Results of INTERFACES.md).
 
-Steady state is judged on period means: of the forward speed U for a free swimmer, of the thrust for
-a towed one. After each beat period the residual is the change of that mean from the previous
-period, relative to the larger of the mean itself and the period's oscillation amplitude (so a
-mean that is near zero, like the thrust at slip ~ 1, is judged against its own swing). The run has
-converged once the residual stayed below ``numerics.tolerance`` for ``STEADY_PERIODS``
-consecutive periods, and it stops then, or at ``numerics.max_periods`` with ``converged: false``.
-A simulation that fails (a non-finite state) also returns a result, with ``converged: false`` and
-the reason in ``failure``; it never raises out of the runner.
+Steady state is judged on period means: of the forward speed U for a free swimmer, of the thrust
+for a towed one. After each beat period the residual estimates how far the mean still is from its
+limit, relative to the larger of the mean and the period's oscillation amplitude: the last change
+of the mean divided by (1 - r), r the ratio of the last two changes (Aitken's estimate for a
+geometric approach; r is clipped to [0, 0.95], so a slow approach is never mistaken for a
+converged one). The run has converged once the residual stayed below ``numerics.tolerance`` for
+STEADY_PERIODS consecutive periods (and at least MIN_PERIODS periods were run); it stops then, or
+at ``numerics.max_periods`` with ``converged: false``. A simulation that fails (non-finite state,
+Newton coupling that does not converge) also returns a result, with ``converged: false`` and the
+reason in ``failure``; nothing raises out of :func:`run`.
+
+Accelerated start (``accelerate=True``, the default for free swimmers). The approach to steady
+speed is slow because of the body's axial inertia (a thin body has no axial added mass), while the
+steady speed itself does not depend on the mass as long as it is small (MODEL.md section 3). The
+run therefore starts with the mass lowered to FAST_MASS rho L^2 (when the true mass is larger),
+runs until nearly steady (residual below FAST_TOLERANCE x tolerance), then restores the true mass
+and runs to steady state, from the wake and speed it has reached. A cold start (``accelerate=False``) gives the same St within 0.5 %
+(tests/test_steady.py).
 """
 
 from __future__ import annotations
@@ -24,6 +34,8 @@ from .simulation import Simulation, SimulationFailed
 
 STEADY_PERIODS = 3
 MIN_PERIODS = 5
+FAST_MASS = 0.01  # M / (rho L^2) of the accelerated first phase
+FAST_TOLERANCE = 10.0  # the first phase stops at this multiple of the tolerance
 
 Progress = Callable[[float, str], None]
 
@@ -42,55 +54,104 @@ def tail_excursion(sim: Simulation) -> float:
     """Peak-to-peak lateral excursion A of the tail over a period (m): the wave's A, or the plate's."""
     spec = sim.spec
     if spec.gait.type == "wave":
-        return spec.gait.amplitude
+        return sim.inputs.amplitude
     theta = np.linspace(0.0, 2.0 * math.pi, 721)
     y = np.array([sim.gait.shape(th, 0.0)[1][-1] for th in theta])
     return float(y.max() - y.min())
 
 
-def run(spec: Spec, progress: Progress | None = None, initial_speed: float | None = None) -> dict:
-    """Run ``spec`` to steady state; return the result document (JSON-ready)."""
+def steady_residual(means: list[float], swing: float) -> float:
+    """Estimated relative distance of the last period mean from its limit (see module docstring)."""
+    if len(means) < 2:
+        return math.inf
+    d1 = means[-1] - means[-2]
+    r = 0.0
+    if len(means) >= 3 and means[-2] != means[-3]:
+        r = min(max(d1 / (means[-2] - means[-3]), 0.0), 0.95)
+    scale = max(abs(means[-1]), swing, 1e-300)
+    return abs(d1) / (1.0 - r) / scale
+
+
+class _Phase:
+    """Period-by-period bookkeeping of one approach to steady state."""
+
+    def __init__(self, tolerance: float):
+        self.tolerance = tolerance
+        self.means: list[float] = []
+        self.residual = math.inf
+        self.calm = 0
+
+    def add(self, seg: np.ndarray) -> None:
+        self.means.append(float(seg.mean()))
+        self.residual = steady_residual(self.means, 0.5 * float(seg.max() - seg.min()))
+        self.calm = self.calm + 1 if self.residual < self.tolerance else 0
+
+    @property
+    def steady(self) -> bool:
+        return len(self.means) >= MIN_PERIODS and self.calm >= STEADY_PERIODS
+
+
+def run(
+    spec: Spec,
+    progress: Progress | None = None,
+    accelerate: bool = True,
+    initial_speed: float | None = None,
+    keep_simulation: bool = False,
+) -> dict:
+    """Run ``spec`` to steady state; return the result document (JSON-ready).
+
+    progress: called after each period with (fraction of max_periods done, message).
+    accelerate: lowered-mass first phase for free swimmers (see module docstring).
+    initial_speed: forward speed at t = 0 (m/s; default 0, or the towed speed).
+    keep_simulation: also return the Simulation (under the key "simulation", not JSON) for plots.
+    """
     t_wall = time.perf_counter()
     sim = Simulation(spec, initial_speed=initial_speed)
     n = spec.numerics.steps_per_period
-    means: list[float] = []
-    residual = math.inf
-    calm = 0
+    L, rho = spec.body.length, spec.fluid.density
+    fast_mass = FAST_MASS * rho * L * L
+    phases = []
+    if accelerate and not sim.towed and spec.body.mass > fast_mass:
+        sim.mass = fast_mass
+        phases.append("fast")
+    phases.append("true")
+    tol = spec.numerics.tolerance
+    phase = _Phase(FAST_TOLERANCE * tol if phases[0] == "fast" else tol)
     failure = None
+    k = 0
     try:
-        for k in range(spec.numerics.max_periods):
+        while k < spec.numerics.max_periods:
             for _ in range(n):
                 sim.step()
-            rec = sim.records()
-            q = rec["thrust"] if sim.towed else rec["U"]
-            seg = q[1 + k * n : 1 + (k + 1) * n]
-            means.append(float(seg.mean()))
-            if k >= 1:
-                scale = max(abs(means[-1]), 0.5 * float(seg.max() - seg.min()), 1e-300)
-                residual = abs(means[-1] - means[-2]) / scale
-                calm = calm + 1 if residual < spec.numerics.tolerance else 0
+            q = sim.record("thrust") if sim.towed else sim.record("U")
+            phase.add(q[1 + k * n : 1 + (k + 1) * n])
+            k += 1
             if progress is not None:
-                progress((k + 1) / spec.numerics.max_periods, f"period {k + 1}: residual {residual:.2e}")
-            if k + 1 >= MIN_PERIODS and calm >= STEADY_PERIODS:
+                label = "fast start, " if phases[0] == "fast" else ""
+                progress(k / spec.numerics.max_periods, f"{label}period {k}: residual {phase.residual:.1e}")
+            if phase.steady:
+                if phases[0] == "fast":
+                    phases.pop(0)
+                    sim.mass = spec.body.mass
+                    phase = _Phase(tol)
+                    continue
                 break
     except SimulationFailed as exc:
         failure = str(exc)
-    return summarise(sim, means, residual, calm >= STEADY_PERIODS and failure is None, failure, t_wall)
+    converged = failure is None and phases == ["true"] and phase.steady
+    result = summarise(sim, k, phase.residual, converged, failure, t_wall)
+    if keep_simulation:
+        result["simulation"] = sim
+    return result
 
 
 def summarise(
-    sim: Simulation,
-    means: list[float],
-    residual: float,
-    converged: bool,
-    failure: str | None,
-    t_wall: float,
+    sim: Simulation, periods: int, residual: float, converged: bool, failure: str | None, t_wall: float
 ) -> dict:
     """The steady-state result from the last complete period of a simulation."""
     spec = sim.spec
     n = spec.numerics.steps_per_period
     rec = sim.records()
-    periods = len(means)
     L, rho, nu = spec.body.length, spec.fluid.density, spec.fluid.viscosity
     f = sim.inputs.frequency
     A = tail_excursion(sim)
@@ -116,6 +177,7 @@ def summarise(
             U=U,
             thrust=period_mean(rec["thrust"], n, k),
             drag=period_mean(rec["drag"], n, k),
+            V_amplitude=0.5 * float(np.ptp(rec["V"][1 + k * n : 1 + (k + 1) * n])),
             Re=abs(U) * L / nu,
             St=f * A / U if U > 0 else None,
         )
@@ -128,7 +190,7 @@ def summarise(
         if not converged and failure is None:
             result["failure"] = (
                 f"not steady after {periods} periods (max_periods): residual {residual:.3g} "
-                f">= tolerance {spec.numerics.tolerance:g}"
+                f"vs tolerance {spec.numerics.tolerance:g}"
             )
     result["wall_time"] = time.perf_counter() - t_wall
     return result
