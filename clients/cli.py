@@ -145,12 +145,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     spec = spec_from_args(args)
     bar = ProgressBar()
-    result = run(spec, progress=bar)
+    result = run(spec, progress=bar, accelerate=not args.cold_start, keep_simulation=args.plot is not None)
     bar.close()
     if args.plot is not None:
         from fmu.plots import plot_run
 
         plot_run(result, args.plot)
+        print(f"flexswim: wrote {args.plot}", file=sys.stderr)
+    result.pop("simulation", None)
     if args.json:
         sys.stdout.write(json.dumps(result, allow_nan=False, default=_json_default) + "\n")
     else:
@@ -193,6 +195,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_spec_options(s)
     s.add_argument("--json", action="store_true", help="print the result as one JSON document")
     s.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the speed transient and wake")
+    s.add_argument(
+        "--cold-start",
+        action="store_true",
+        help="start at the true mass (default: a lowered-mass first phase, same steady state, faster)",
+    )
     s.set_defaults(func=cmd_simulate)
     return p
 

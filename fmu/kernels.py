@@ -223,7 +223,8 @@ def panel_solve(
 
     Unknowns: node vortices Gamma_0..N-1, the shed segment's circulation and, when ``free``, the
     reference velocity (U, V). Rows: no penetration at the N collocation points, Kelvin, and
-    Newton's law M (w_now U + vel_hist) = F_pressure(Gamma; slip_in lagged) + extra + F_drag.
+    Newton's law M (w_now U + vel_hist) = F_pressure(Gamma; slip_in lagged) + extra + F_drag,
+    with mass = (M_x, M_y).
     (gu, gv): the velocity guess included in the node velocities bu, bv (free case only).
     """
     N = bx.shape[0] - 1
@@ -288,8 +289,8 @@ def panel_solve(
                     A[row, j] += rho * 0.5 * sn
                     if j + 1 < N:
                         A[row, j + 1] += rho * 0.5 * sn
-            A[row, row] = mass * w_now
-            r = -mass * vel_hist[k] + extra[k]
+            A[row, row] = mass[k] * w_now
+            r = -mass[k] * vel_hist[k] + extra[k]
             for j in range(N):
                 r += rho * ell[j] * nd[j] * mu_hist[j]
             rhs[row] = r

@@ -206,7 +206,7 @@ class Newton:
     when selected) lagged the same way. Iterating to a fixed point makes all of it implicit.
     """
 
-    mass: float
+    mass: np.ndarray  # (M_x, M_y), kg/m: the inertia of the reference point along x and y
     velocity_history: np.ndarray
     velocity_guess: np.ndarray
     drag_force: float
@@ -302,11 +302,15 @@ class VortexFlow:
 
     # -- the three verbs of a step -------------------------------------------------------------
     def start(
-        self, body: BodyState, t: float = 0.0, mass: float | None = None, lateral_free: bool = True
+        self,
+        body: BodyState,
+        t: float = 0.0,
+        mass: np.ndarray | None = None,
+        lateral_free: bool = True,
     ) -> FlowSolution:
         """Impulsive start: the non-circulatory flow (no wake, total circulation zero, no Kutta).
 
-        With ``mass`` (a free swimmer), the reference velocity jumps too, so that the impulsive
+        With ``mass`` = (M_x, M_y) (a free swimmer), the reference velocity jumps too, so that the impulsive
         start conserves momentum: M (U0 - U_before, V0) + fluid impulse = 0, where ``body.u,
         body.v`` hold the velocities before the start (a straight body moving along itself had no
         fluid impulse). The solution's ``velocity`` holds (U0, V0).
@@ -329,9 +333,9 @@ class VortexFlow:
             A[:N, N + 1] = -nx
             A[:N, N + 2] = -ny
             A[N + 1, : N + 1] = self.rho * body.y  # M dU + rho sum Gamma y = 0
-            A[N + 1, N + 1] = mass
+            A[N + 1, N + 1] = mass[0]
             A[N + 2, : N + 1] = -self.rho * body.x  # M dV - rho sum Gamma x = 0
-            A[N + 2, N + 2] = mass
+            A[N + 2, N + 2] = mass[1]
             if not lateral_free:
                 A[N + 2] = 0.0
                 A[N + 2, N + 2] = 1.0

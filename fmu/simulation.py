@@ -98,7 +98,9 @@ class Simulation:
         amp = spec.gait.amplitude if spec.gait.type == "wave" else spec.gait.heave
         self.inputs = Inputs(amp, spec.gait.frequency, spec.drag.cp, spec.drag.alpha)
         self.towed = spec.motion.type == "towed"
-        self.mass = spec.body.mass  # kg/m; the steady-state runner may lower it for a fast start
+        # Inertia of the reference point along x and y (kg/m): both the body's mass, except that
+        # the steady-state runner may lower the axial one for a fast start.
+        self.mass = np.array([spec.body.mass, spec.body.mass])
         u0 = spec.motion.speed if self.towed else (initial_speed or 0.0)
         self.t = 0.0
         self.theta = 0.0

@@ -12,12 +12,13 @@ Newton coupling that does not converge) also returns a result, with ``converged:
 reason in ``failure``; nothing raises out of :func:`run`.
 
 Accelerated start (``accelerate=True``, the default for free swimmers). The approach to steady
-speed is slow because of the body's axial inertia (a thin body has no axial added mass), while the
-steady speed itself does not depend on the mass as long as it is small (MODEL.md section 3). The
-run therefore starts with the mass lowered to FAST_MASS rho L^2 (when the true mass is larger),
-runs until nearly steady (residual below FAST_TOLERANCE x tolerance), then restores the true mass
-and runs to steady state, from the wake and speed it has reached. A cold start (``accelerate=False``) gives the same St within 0.5 %
-(tests/test_steady.py).
+speed is slow because of the body's axial inertia (a thin body has no axial added mass). The run
+therefore starts with the axial inertia lowered to FAST_MASS rho L^2 (when the mass is larger),
+runs until nearly steady (residual below FAST_TOLERANCE x tolerance), then restores it and runs to
+steady state, from the wake and speed it has reached. The lateral inertia keeps the true mass
+throughout: the lateral recoil, and with it the steady speed, depends on M / (m_added + M). A cold start
+(``accelerate=False``) gives the same St within 0.5 % (tests/test_steady.py); the fast phase saves
+about a quarter of the periods where the approach is slow (small amplitude, no drag).
 """
 
 from __future__ import annotations
@@ -112,7 +113,7 @@ def run(
     fast_mass = FAST_MASS * rho * L * L
     phases = []
     if accelerate and not sim.towed and spec.body.mass > fast_mass:
-        sim.mass = fast_mass
+        sim.mass = np.array([fast_mass, spec.body.mass])
         phases.append("fast")
     phases.append("true")
     tol = spec.numerics.tolerance
@@ -132,7 +133,7 @@ def run(
             if phase.steady:
                 if phases[0] == "fast":
                     phases.pop(0)
-                    sim.mass = spec.body.mass
+                    sim.mass = np.array([spec.body.mass, spec.body.mass])
                     phase = _Phase(tol)
                     continue
                 break

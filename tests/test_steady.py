@@ -1,0 +1,93 @@
+"""Self-propelled swimming to steady state (MODEL.md sections 3 and 4)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import fmu.simulation as simulation
+from fmu.schema import Spec
+from fmu.steady import run
+from fmu.theory import added_mass_normal
+
+
+def free(amplitude=0.2, cp=0.0, alpha=0.0, length=1.0, mass=100.0, frequency=1.0, **numerics):
+    return Spec.model_validate(
+        {
+            "gait": {"amplitude": amplitude * length, "frequency": frequency},
+            "body": {"length": length, "mass": mass},
+            "drag": {"cp": cp, "alpha": alpha},
+            "numerics": {"max_periods": 400, **numerics},
+        }
+    )
+
+
+def test_stable_at_small_mass_ratios_and_the_recoil_follows_the_added_mass():
+    """M/(rho L^2) = 0.1 (the paper's turbulent runs), 0.0125 (its laminar runs) and 0.01 reach a
+    steady state without blow-up. The steady St differs between them because the lateral recoil
+    does (yaw is fixed): its amplitude scales as 1/(M + m_a), m_a = rho pi L^2/4 the plate's added
+    mass, which the ratio of recoil amplitudes reproduces within 3 %."""
+    heavy = run(free(cp=0.01, mass=100.0))
+    light = run(free(cp=0.01, length=0.08, mass=0.08))
+    lightest = run(free(cp=0.01, mass=10.0))
+    for r in (heavy, light, lightest):
+        assert r["converged"], r["failure"]
+        assert math.isfinite(r["St"]) and 0.05 < r["St"] < 1.0
+    # Dimensionless similarity: L = 0.08 m, M = 0.08 kg/m is L = 1 m, M = 12.5 kg/m scaled.
+    scaled = run(free(cp=0.01, mass=12.5))
+    assert scaled["St"] == pytest.approx(light["St"], rel=1e-9)
+    m_a = added_mass_normal(1.0, 1000.0)
+    predicted = (m_a + 100.0) / (m_a + 12.5)
+    assert scaled["V_amplitude"] / heavy["V_amplitude"] == pytest.approx(predicted, rel=0.03)
+
+
+@pytest.mark.parametrize("a_star", [0.05, 0.2])
+@pytest.mark.parametrize("cp", [0.0, 0.01])
+def test_cold_and_accelerated_starts_agree(a_star, cp):
+    spec = free(amplitude=a_star, cp=cp)
+    fast, cold = run(spec, accelerate=True), run(spec, accelerate=False)
+    assert fast["converged"] and cold["converged"]
+    assert fast["St"] == pytest.approx(cold["St"], rel=0.005)
+
+
+def test_without_drag_st_does_not_depend_on_viscosity_and_st_over_a_is_constant():
+    """C_P = C_F = 0: nothing viscous is left, so St is the same to round-off for any Sw; and
+    St/A* tends to a constant p as A* -> 0 (A* = 0.01, 0.02, 0.05; M/(rho L^2) = 0.01 keeps the
+    approach short)."""
+    a = run(free(amplitude=0.05, mass=10.0))
+    viscous = free(amplitude=0.05, mass=10.0).model_dump()
+    viscous["fluid"]["viscosity"] = 1e-4
+    b = run(Spec.model_validate(viscous))
+    assert b["Sw"] == pytest.approx(a["Sw"] / 100)
+    assert b["St"] == a["St"]
+    ratios = [run(free(amplitude=s, mass=10.0))["St"] / s for s in (0.01, 0.02)] + [a["St"] / 0.05]
+    assert max(ratios) - min(ratios) < 0.01 * ratios[0], ratios
+    assert abs(ratios[0] - ratios[1]) < 0.005 * ratios[0], ratios
+
+
+def test_pressure_drag_balance_tends_to_st_squared_proportional_to_cp():
+    """At large C_P, thrust ~ St^2 balances drag ~ C_P: d ln St / d ln C_P rises towards 1/2."""
+    cps = [0.01, 0.04, 0.16, 0.64]
+    st = [run(free(cp=c))["St"] for c in cps]
+    slopes = np.diff(np.log(st)) / np.diff(np.log(cps))
+    assert np.all(np.diff(slopes) > 0), slopes
+    assert 0.4 < slopes[-1] <= 0.55, slopes
+
+
+def test_skin_friction_weighs_more_at_low_reynolds_number():
+    """alpha = 4, C_P = 0 (laminar setup, L = 0.08 m): St grows as Sw falls (frequency lowered)."""
+    sts = [run(free(alpha=4.0, length=0.08, mass=0.08, frequency=f))["St"] for f in (4.0, 1.0, 0.25)]
+    assert sts[0] < sts[1] < sts[2], sts
+
+
+def test_failures_are_results_not_exceptions(monkeypatch):
+    short = run(free(max_periods=2))
+    assert short["converged"] is False and "not steady after 2 periods" in short["failure"]
+
+    def broken(sim, U):
+        return float("nan"), 0.0
+
+    monkeypatch.setattr(simulation, "parasitic_drag", broken)
+    r = run(free(cp=0.01))
+    assert r["converged"] is False
+    assert "non-finite" in r["failure"] or "did not converge" in r["failure"]
