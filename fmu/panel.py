@@ -458,7 +458,7 @@ class VortexFlow:
             args += (nw.drag_force, nw.drag_slope, slip_in)
             gu, gv = nw.velocity_guess
         else:
-            args = (False, True, 0.0, _ZERO2, _ZERO2, 0.0, 0.0, past[-1].slip)
+            args = (False, True, _ZERO2, _ZERO2, _ZERO2, 0.0, 0.0, past[-1].slip)
             gu = gv = 0.0
         gamma, gamma_new, vel, mu, slip, load, f_p = panel_solve(
             x,
