@@ -57,3 +57,17 @@ def test_bad_options_exit_2_with_one_line(capsys, args, fragment):
     assert main(["simulate", *args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and fragment in err
+
+
+def test_free_simulate_json_has_every_result_field_and_plot_writes_a_png(tmp_path):
+    png = tmp_path / "run.png"
+    p = run_cli("simulate", "--amplitude", "0.2", "--cp", "0.01", "--json", "--plot", str(png))
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    for key in ("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods", "converged",
+                "residual", "spec", "version"):
+        assert doc[key] is not None, key
+    assert doc["converged"] is True and doc["spec"]["drag"]["cp"] == 0.01
+    assert doc["St"] == pytest.approx(doc["spec"]["gait"]["frequency"] * 0.2 / doc["U"])
+    assert doc["thrust"] == pytest.approx(doc["drag"], rel=0.01)  # steady: thrust balances drag
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000

@@ -1,0 +1,165 @@
+"""The paper's scaling laws, fitted to steady-state results (MODEL.md section 6).
+
+Every fitted quantity is reported as ``{"value", "stderr", "n", "range"}``: the estimate, its
+standard error (from the residuals of the least-squares fit, or propagated), the number of cases
+used, and the range of the data it was fitted on. The functions take plain arrays, so they serve
+simulated sweeps and synthetic checks alike.
+
+Equations (St = f A / U, A* = A / L, Re = U L / nu):
+- vortex-induced drag only:  St = p A*  (small amplitude, A* < SMALL_AMPLITUDE);
+- pressure drag:  St^2 = k2 A*^2 + k1 St A* + k0 C_P + g,  k1 = p - k2 / p; at small amplitude the
+  data lie on the line  p St / A* = -k2 + k0 X,  X = p C_P / (A* (St - p A*));
+- skin friction (C_P = 0):  St^2 = k2 A*^2 + k1 St A* + k3 (4/3) alpha / sqrt(Re) + g;
+- the power law Re ~ Sw^b per (alpha, A*) group (b = 4/3: friction-dominated, 1: vortex drag).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+SMALL_AMPLITUDE = 0.1
+
+
+def _estimate(value: float, stderr: float, n: int, **ranges: tuple[float, float]) -> dict:
+    rng = {k: [float(lo), float(hi)] for k, (lo, hi) in ranges.items()}
+    return {"value": float(value), "stderr": float(stderr), "n": int(n), "range": rng}
+
+
+def _span(x: np.ndarray) -> tuple[float, float]:
+    return (float(np.min(x)), float(np.max(x))) if x.size else (math.nan, math.nan)
+
+
+def linear_fit(x: np.ndarray, y: np.ndarray, through_origin: bool = False):
+    """Least squares y = a + b x (or y = b x): returns (a, b, se_a, se_b)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = x.size
+    if through_origin:
+        if n < 1:
+            raise ValueError("a fit through the origin needs at least 1 point")
+        b = float(x @ y / (x @ x))
+        dof = max(n - 1, 1)
+        s2 = float(((y - b * x) ** 2).sum() / dof)
+        return 0.0, b, 0.0, math.sqrt(s2 / float(x @ x))
+    if n < 3:
+        raise ValueError(f"a straight-line fit needs at least 3 points, got {n}")
+    X = np.column_stack((np.ones(n), x))
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    resid = y - X @ coef
+    s2 = float(resid @ resid / (n - 2))
+    cov = s2 * np.linalg.inv(X.T @ X)
+    return float(coef[0]), float(coef[1]), math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
+
+
+def fit_p(a_star: np.ndarray, st: np.ndarray, small: float = SMALL_AMPLITUDE) -> dict:
+    """p of St = p A*, from cases without parasitic drag and A* < small."""
+    a_star, st = np.asarray(a_star, float), np.asarray(st, float)
+    m = (a_star > 0) & (a_star < small)
+    _, p, _, se = linear_fit(a_star[m], st[m], through_origin=True)
+    return _estimate(p, se, int(m.sum()), A_star=_span(a_star[m]))
+
+
+def fit_pressure(a_star, st, cp, p: dict, small: float = SMALL_AMPLITUDE) -> dict[str, dict]:
+    """k0, k2 (and k1 = p - k2/p) from the small-amplitude line p St/A* = -k2 + k0 X."""
+    a_star, st, cp = (np.asarray(v, float) for v in (a_star, st, cp))
+    pv = p["value"]
+    m = (a_star > 0) & (a_star < small) & (cp > 0) & (st - pv * a_star > 0)
+    X = pv * cp[m] / (a_star[m] * (st[m] - pv * a_star[m]))
+    Y = pv * st[m] / a_star[m]
+    intercept, slope, se_i, se_s = linear_fit(X, Y)
+    k2, se_k2 = -intercept, se_i
+    k1 = pv - k2 / pv
+    # d k1 = (1 + k2 / p^2) d p - d k2 / p  (p and the line fitted on separate data).
+    se_k1 = math.hypot((1 + k2 / pv**2) * p["stderr"], se_k2 / pv)
+    n = int(m.sum())
+    ranges = dict(A_star=_span(a_star[m]), cp=_span(cp[m]))
+    return {
+        "k0": _estimate(slope, se_s, n, **ranges),
+        "k2": _estimate(k2, se_k2, n, **ranges),
+        "k1": _estimate(k1, se_k1, n, **ranges),
+    }
+
+
+def remainder_g(a_star, st, cp, alpha, re, k: dict[str, dict]) -> np.ndarray:
+    """g = St^2 - k2 A*^2 - k1 St A* - k0 C_P - k3 (4/3) alpha / sqrt(Re) (k3 optional)."""
+    a_star, st, cp, alpha, re = (np.asarray(v, float) for v in (a_star, st, cp, alpha, re))
+    g = st**2 - k["k2"]["value"] * a_star**2 - k["k1"]["value"] * st * a_star - k["k0"]["value"] * cp
+    if "k3" in k:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            friction = np.where(alpha > 0, (4.0 / 3.0) * alpha / np.sqrt(re), 0.0)
+        g = g - k["k3"]["value"] * friction
+    return g
+
+
+def fit_k3(a_star, st, alpha, re, k: dict[str, dict], small: float | None = None) -> dict:
+    """k3 of St^2 - k2 A*^2 - k1 St A* = k3 (4/3) alpha / sqrt(Re), C_P = 0 cases with alpha > 0.
+
+    All amplitudes by default (the skin-friction study has A* = 0.025 and 0.2); ``small`` restricts
+    the fit to A* < small.
+    """
+    a_star, st, alpha, re = (np.asarray(v, float) for v in (a_star, st, alpha, re))
+    m = (alpha > 0) & (re > 0)
+    if small is not None:
+        m &= a_star < small
+    x = (4.0 / 3.0) * alpha[m] / np.sqrt(re[m])
+    y = st[m] ** 2 - k["k2"]["value"] * a_star[m] ** 2 - k["k1"]["value"] * st[m] * a_star[m]
+    _, k3, _, se = linear_fit(x, y, through_origin=True)
+    return _estimate(k3, se, int(m.sum()), A_star=_span(a_star[m]), alpha=_span(alpha[m]), Re=_span(re[m]))
+
+
+def fit_power_law(sw, re) -> dict:
+    """b of Re ~ Sw^b (log-log least squares)."""
+    sw, re = np.asarray(sw, float), np.asarray(re, float)
+    m = (sw > 0) & (re > 0)
+    _, b, _, se = linear_fit(np.log(sw[m]), np.log(re[m]))
+    return _estimate(b, se, int(m.sum()), Sw=_span(sw[m]), Re=_span(re[m]))
+
+
+def st_pressure_prediction(a_star, cp, p: float, k0: float, k2: float):
+    """Small-amplitude closed form: St = [A*(p^2 - k2) + sqrt(A*^2 (k2 + p^2)^2 + 4 k0 p^2 C_P)] / (2p)."""
+    a_star, cp = np.asarray(a_star, float), np.asarray(cp, float)
+    return (a_star * (p * p - k2) + np.sqrt(a_star**2 * (k2 + p * p) ** 2 + 4 * k0 * p * p * cp)) / (2 * p)
+
+
+def st_friction_prediction(a_star, alpha, re, k1: float, k2: float, k3: float):
+    """St = 0.5 k1 A* (1 + sqrt(1 + 4 k2/k1^2 + 16 alpha k3 / (3 sqrt(Re) k1^2 A*^2)))."""
+    a_star, alpha, re = (np.asarray(v, float) for v in (a_star, alpha, re))
+    inner = 1 + 4 * k2 / k1**2 + 16 * alpha * k3 / (3 * np.sqrt(re) * k1**2 * a_star**2)
+    return 0.5 * k1 * a_star * (1 + np.sqrt(inner))
+
+
+def friction_limit(alpha, re, k3: float):
+    """Friction-dominated limit St = 2 sqrt(k3 alpha / 3) Re^(-1/4)."""
+    return 2 * np.sqrt(k3 * np.asarray(alpha, float) / 3) * np.asarray(re, float) ** -0.25
+
+
+def alpha_crossover(k1: float, k2: float, k3: float, a_star: float = 0.2, re: float = 3000.0) -> float:
+    """alpha above which skin friction dominates: its term k3 (4/3) alpha / sqrt(Re) in St^2 exceeds
+    the vortex-induced part k2 A*^2 + k1 St A*, with St from the closed form at that alpha."""
+
+    def excess(alpha: float) -> float:
+        st = float(st_friction_prediction(a_star, alpha, re, k1, k2, k3))
+        return k3 * (4 / 3) * alpha / math.sqrt(re) - (k2 * a_star**2 + k1 * st * a_star)
+
+    lo, hi = 1e-6, 1.0
+    while excess(hi) < 0:
+        hi *= 2
+        if hi > 1e9:
+            return math.inf
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if excess(mid) < 0:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
+
+
+def group_by(keys: Sequence[tuple], *columns: np.ndarray) -> dict[tuple, list[np.ndarray]]:
+    """Split columns by a key per row (e.g. (alpha, A*)), keys in first-seen order."""
+    out: dict[tuple, list[int]] = {}
+    for i, k in enumerate(keys):
+        out.setdefault(k, []).append(i)
+    return {k: [np.asarray(c)[idx] for c in columns] for k, idx in out.items()}

@@ -1,0 +1,85 @@
+"""The fitting routines recover known coefficients from synthetic data made with the model
+equations plus noise (within two standard errors)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fmu import analysis as an
+
+P, K0, K2, K3 = 1.1, 0.8, 0.35, 2.5
+K1 = P - K2 / P
+
+
+def noisy(x, rel, rng):
+    return x * (1 + rel * rng.standard_normal(np.shape(x)))
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def within(est, true, k=2.0):
+    return abs(est["value"] - true) <= k * est["stderr"]
+
+
+def test_p_from_vortex_drag_cases(rng):
+    a = np.linspace(0.01, 0.3, 30)
+    st = noisy(P * a, 0.003, rng)
+    st[a > 0.1] *= 1.2  # large-amplitude departure must be left out by the A* < 0.1 window
+    p = an.fit_p(a, st)
+    assert within(p, P) and p["n"] == int((a < 0.1).sum())
+    assert p["range"]["A_star"][1] < 0.1
+
+
+def test_k0_k2_k1_from_the_small_amplitude_line(rng):
+    a, cp = np.meshgrid(np.linspace(0.01, 0.09, 8), np.array([0.002, 0.005, 0.01, 0.02, 0.05, 0.1]))
+    a, cp = a.ravel(), cp.ravel()
+    st = noisy(an.st_pressure_prediction(a, cp, P, K0, K2), 0.001, rng)
+    p = an._estimate(P, 0.001, 10)  # p known to 0.1 %, as from its own fit
+    k = an.fit_pressure(a, st, cp, p)
+    assert within(k["k0"], K0) and within(k["k2"], K2) and within(k["k1"], K1)
+    assert k["k0"]["n"] == a.size
+    g = an.remainder_g(
+        a,
+        an.st_pressure_prediction(a, cp, P, K0, K2),
+        cp,
+        0 * a,
+        0 * a + 1,
+        {"k0": {"value": K0}, "k1": {"value": K1}, "k2": {"value": K2}},
+    )
+    assert np.abs(g).max() < 1e-12  # the closed form satisfies the quadratic law exactly
+
+
+def test_k3_and_the_friction_limit(rng):
+    alpha = np.repeat([1.0, 2.0, 4.0, 8.0, 16.0], 6)
+    re = np.tile(np.geomspace(30, 3e4, 6), 5)
+    a = np.full(alpha.shape, 0.025)
+    st = noisy(an.st_friction_prediction(a, alpha, re, K1, K2, K3), 0.002, rng)
+    k = {"k1": {"value": K1}, "k2": {"value": K2}}
+    k3 = an.fit_k3(a, st, alpha, re, k)
+    assert within(k3, K3)
+    # Friction-dominated limit: tiny amplitude, the closed form tends to 2 sqrt(k3 alpha/3) Re^-1/4.
+    st_lim = an.st_friction_prediction(1e-5, 4.0, 100.0, K1, K2, K3)
+    assert st_lim == pytest.approx(an.friction_limit(4.0, 100.0, K3), rel=1e-3)
+
+
+def test_power_law_exponent(rng):
+    sw = np.geomspace(10, 1e4, 12)
+    re = noisy(0.05 * sw ** (4 / 3), 0.01, rng)
+    b = an.fit_power_law(sw, re)
+    assert within(b, 4 / 3) and b["stderr"] < 0.01
+
+
+def test_alpha_crossover_balances_the_two_terms():
+    ac = an.alpha_crossover(K1, K2, K3)
+    st = float(an.st_friction_prediction(0.2, ac, 3000.0, K1, K2, K3))
+    friction = K3 * (4 / 3) * ac / math.sqrt(3000.0)
+    assert friction == pytest.approx(K2 * 0.04 + K1 * st * 0.2, rel=1e-9)
+
+
+def test_too_few_points_is_a_clear_error():
+    with pytest.raises(ValueError, match="at least 3 points"):
+        an.linear_fit(np.array([1.0, 2.0]), np.array([1.0, 2.0]))
