@@ -41,6 +41,7 @@ import numpy as np
 
 from .kernels import (
     MULTIPOLE_TERMS,
+    adams_bashforth,
     add_induced_velocity,
     add_multipole_velocity,
     influence,
@@ -160,8 +161,9 @@ class Wake:
 
     def add_frozen_velocity(self, px: np.ndarray, py: np.ndarray, u: np.ndarray, v: np.ndarray) -> None:
         """Velocity of the frozen far wake at points p (exact kernel; they are far away)."""
-        b = slice(self.n_clustered, self.first_active)
-        add_induced_velocity(px, py, self.x[b], self.y[b], self.gamma[b], 0.0, u, v)
+        if self.first_active > self.n_clustered:
+            b = slice(self.n_clustered, self.first_active)
+            add_induced_velocity(px, py, self.x[b], self.y[b], self.gamma[b], 0.0, u, v)
         if self.cluster_x.shape[0]:
             add_multipole_velocity(px, py, self.cluster_x, self.cluster_y, self.cluster_coef, u, v)
 
@@ -367,27 +369,22 @@ class VortexFlow:
         if f.stop <= f.start:
             return
         u, v = self._velocities_at_free_wake()
-        age = w.age[f]
-        m = age.shape[0]
-        # Ages never increase along the array (older vortices first): the young ones are a tail.
-        young1 = m - int(np.searchsorted(-age, -1, side="right"))  # vortices with age < 1
-        young2 = m - int(np.searchsorted(-age, -2, side="right"))  # vortices with age < 2
-        cu, c1, c2 = np.ones(m), np.zeros(m), np.zeros(m)
-        h1, h2 = self._last_dt, self._last_dt2
-        if h1:
-            r = dt / h1
-            cu[: m - young1], c1[: m - young1] = 1.0 + 0.5 * r, -0.5 * r
-            uniform = h2 is not None and abs(h1 - dt) <= 1e-12 * dt and abs(h2 - dt) <= 1e-12 * dt
-            if WAKE_ORDER >= 3 and uniform:
-                old = slice(0, m - young2)
-                cu[old], c1[old], c2[old] = 23 / 12, -16 / 12, 5 / 12
-        w.x[f] += dt * (cu * u + c1 * w.u_prev[f] + c2 * w.u_prev2[f])
-        w.y[f] += dt * (cu * v + c1 * w.v_prev[f] + c2 * w.v_prev2[f])
-        w.u_prev2[f] = w.u_prev[f]
-        w.v_prev2[f] = w.v_prev[f]
-        w.u_prev[f] = u
-        w.v_prev[f] = v
-        w.age[f] += 1
+        lo, hi = f.start, f.stop
+        adams_bashforth(
+            w.x[lo:hi],
+            w.y[lo:hi],
+            u,
+            v,
+            w.u_prev[lo:hi],
+            w.v_prev[lo:hi],
+            w.u_prev2[lo:hi],
+            w.v_prev2[lo:hi],
+            w.age[lo:hi],
+            dt,
+            self._last_dt or 0.0,
+            self._last_dt2 or 0.0,
+            WAKE_ORDER,
+        )
 
     def _velocities_at_free_wake(self) -> tuple[np.ndarray, np.ndarray]:
         w, a, f = self.wake, self.wake.active, self.wake.free
@@ -448,7 +445,8 @@ class VortexFlow:
         cx = 0.5 * (x[1:] + x[:-1])
         cy = 0.5 * (y[1:] + y[:-1])
         uw, vw = self._wake_velocity_at(cx, cy, attached=False)
-        add_induced_velocity(cx, cy, x_att, y_att, g_att, 0.0, uw, vw)
+        if n_att:
+            add_induced_velocity(cx, cy, x_att, y_att, g_att, 0.0, uw, vw)
         wake_circ = self.wake.total_circulation()
         free = newton is not None
         if free:

@@ -218,7 +218,8 @@ class Simulation:
         self._record(sol)
 
     def _accept(self, t, theta, position, velocity, body, sol) -> None:
-        if not (np.all(np.isfinite(sol.gamma)) and np.all(np.isfinite(sol.force_pressure))):
+        # A NaN or inf anywhere makes the sum non-finite: one cheap check per step.
+        if not math.isfinite(float(sol.gamma.sum()) + float(sol.force_pressure.sum())):
             self.status = "failed"
             self.failure = f"non-finite flow solution at t = {t:.6g} s (step {self.steps + 1})"
             raise SimulationFailed(self.failure)
@@ -226,7 +227,8 @@ class Simulation:
         self.t, self.theta, self.position, self.velocity = t, theta, position, velocity
         self.solution = sol
         self.steps += 1
-        self._motion = self._motion[-(BACKWARD_ORDER - 1) :] + [(position.copy(), velocity.copy())]
+        if not self.towed:
+            self._motion = self._motion[-(BACKWARD_ORDER - 1) :] + [(position.copy(), velocity.copy())]
         self._record(sol)
 
     def hydrodynamic_force(self, sol: FlowSolution) -> np.ndarray:

@@ -64,8 +64,20 @@ def test_free_simulate_json_has_every_result_field_and_plot_writes_a_png(tmp_pat
     p = run_cli("simulate", "--amplitude", "0.2", "--cp", "0.01", "--json", "--plot", str(png))
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)
-    for key in ("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods", "converged",
-                "residual", "spec", "version"):
+    for key in (
+        "St",
+        "Re",
+        "Sw",
+        "A_star",
+        "U",
+        "thrust",
+        "drag",
+        "periods",
+        "converged",
+        "residual",
+        "spec",
+        "version",
+    ):
         assert doc[key] is not None, key
     assert doc["converged"] is True and doc["spec"]["drag"]["cp"] == 0.01
     assert doc["St"] == pytest.approx(doc["spec"]["gait"]["frequency"] * 0.2 / doc["U"])
