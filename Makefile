@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint bench clean
+.PHONY: install test lint bench reproduce clean
 
 $(STAMP): pyproject.toml requirements/constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py --out docs/BENCHMARKS.md
+
+reproduce: $(STAMP)
+	$(BIN)/flexswim sweep paper --out results/paper
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -188,6 +188,63 @@ def _print_table(result: dict) -> None:
             print(f"{k:28s} {v:.6g}" if isinstance(v, float) else f"{k:28s} {v}")
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from fmu import sweep
+
+    source = args.preset
+    if source in sweep.PRESETS:
+        cases = sweep.preset_cases(source, quick=args.quick)
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise UsageError(f"{source!r} is neither a preset ({', '.join(sweep.PRESETS)}) nor a file")
+        try:
+            cases = sweep.load_sweep_file(path)
+        except (OSError, json.JSONDecodeError, ValueError) as exc:
+            if isinstance(exc, ValidationError):
+                raise
+            raise UsageError(f"{path}: {exc}") from exc
+    out = args.out or Path(f"results/{Path(source).stem}{'-quick' if args.quick else ''}")
+    bar = ProgressBar(delay=0.0)
+    print(f"flexswim: {len(cases)} cases -> {out}", file=sys.stderr)
+    doc = sweep.run_sweep(
+        cases,
+        cache_dir=args.cache or out / "cache",
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=lambda done, total, msg: bar(done / total, f"{done}/{total} cases"),
+    )
+    bar.close()
+    paths = sweep.write_outputs(doc, out)
+    prov = doc["provenance"]
+    print(sweep.fit_table(doc["fit"]))
+    failed = sum(1 for c in doc["cases"] if not c.get("converged"))
+    print(
+        f"flexswim: {len(doc['cases'])} cases ({prov['computed']} computed, {prov['cached']} cached, "
+        f"{failed} not converged) in {prov['wall_time']:.1f} s; wrote {len(paths)} files to {out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from fmu import sweep
+
+    try:
+        doc = json.loads(Path(args.results).read_text())
+        cases = doc["cases"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise UsageError(f"{args.results}: not a sweep results file ({exc})") from exc
+    doc["fit"] = sweep.fit_cases(cases)
+    if args.json:
+        sys.stdout.write(json.dumps(doc["fit"], allow_nan=False) + "\n")
+    else:
+        print(sweep.fit_table(doc["fit"]))
+    if args.write:
+        Path(args.results).write_text(json.dumps(doc, indent=1, allow_nan=False))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexswim", description="Self-propelled flexible swimmer (2D panel method).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -201,6 +258,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="start at the true mass (default: a lowered-mass first phase, same steady state, faster)",
     )
     s.set_defaults(func=cmd_simulate)
+
+    w = sub.add_parser("sweep", help="run a preset or a sweep file, fit the scaling laws, draw figures")
+    w.add_argument(
+        "preset",
+        metavar="PRESET|FILE.json",
+        help="vortex-drag, pressure-drag, skin-friction, paper, or a file",
+    )
+    w.add_argument("--out", type=Path, help="output folder (default results/NAME)")
+    w.add_argument(
+        "--quick", action="store_true", help="reduced grids and coarse numerics (a first look, tests)"
+    )
+    w.add_argument(
+        "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: embedded cluster)"
+    )
+    w.add_argument("--workers", type=int, help="embedded cluster size (default: the number of cores)")
+    w.add_argument("--cache", type=Path, help="case-result cache folder (default OUT/cache)")
+    w.set_defaults(func=cmd_sweep)
+
+    f = sub.add_parser("fit", help="refit the stored cases of a sweep's results.json")
+    f.add_argument("results", metavar="RESULTS.json")
+    f.add_argument("--json", action="store_true", help="print the fit as one JSON document")
+    f.add_argument("--write", action="store_true", help="store the new fit back into the file")
+    f.set_defaults(func=cmd_fit)
     return p
 
 

@@ -1,0 +1,118 @@
+"""fmu.figures: the sweep figures from synthetic cases of the three studies (no simulation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fmu.analysis import st_pressure_prediction
+from fmu.figures import sweep_figures
+
+PNG = b"\x89PNG\r\n\x1a\n"
+ALL = [
+    "st_vs_sw.png",
+    "st_vs_astar.png",
+    "st_vs_astar_cp.png",
+    "st_map.png",
+    "linearised.png",
+    "g_over_st2.png",
+    "re_vs_sw.png",
+    "collapse.png",
+]
+P, K0, K2 = 1.1, 0.8, 0.35
+
+
+def case(study, a_star, st, sw, re=None, cp=0.0, alpha=0.0, converged=True):
+    """A case result as a sweep writes it: L = 1 m, f = 1 Hz, nu from Sw = 2 pi f A L / nu."""
+    length, f = 1.0, 1.0
+    amplitude = a_star * length
+    nu = 2 * math.pi * f * amplitude * length / sw
+    u = f * amplitude / st if st else None
+    if re is None and u is not None:
+        re = u * length / nu
+    return {
+        "study": study,
+        "St": st,
+        "Re": re,
+        "Sw": sw,
+        "A_star": a_star,
+        "U": u,
+        "converged": converged,
+        "failure": None if converged else "diverged",
+        "spec": {
+            "drag": {"cp": cp, "alpha": alpha},
+            "body": {"length": length, "mass": 1.0},
+            "gait": {"amplitude": amplitude, "frequency": f},
+            "fluid": {"viscosity": nu, "density": 1000.0},
+        },
+    }
+
+
+def synthetic_cases() -> list[dict]:
+    cases = [
+        case("vortex-drag", a, P * a, sw) for a in (0.025, 0.05, 0.075) for sw in (1e3, 1e4)
+    ]  # 6 cases, St = p A*
+    for a in (0.025, 0.05, 0.075, 0.2):  # 12 cases on the closed form
+        for cp in (0.01, 0.03, 0.1):
+            st = float(st_pressure_prediction(a, cp, P, K0, K2))
+            cases.append(case("pressure-drag", a, st, 1e4, cp=cp))
+    for alpha, a in ((0.5, 0.025), (2.0, 0.2)):  # 10 cases, Re = 0.05 Sw^(4/3)
+        for sw in np.geomspace(1e3, 1e5, 5):
+            re = 0.05 * sw ** (4 / 3)
+            st = P * a + 0.5 * math.sqrt(4 / 3 * alpha) * re**-0.25
+            cases.append(case("skin-friction", a, st, float(sw), re=re, alpha=alpha))
+    cases.append(case("pressure-drag", 0.05, None, 1e4, cp=0.03, converged=False))  # failed: ignored
+    nan_case = case("pressure-drag", 0.05, 0.1, 1e4, cp=0.03)
+    nan_case["St"], nan_case["A_star"] = math.nan, None  # converged but unusable: left out
+    cases.append(nan_case)
+    return cases
+
+
+def estimate(value, stderr, n):
+    return {"value": value, "stderr": stderr, "n": n, "range": {}}
+
+
+FIT = {
+    "p": estimate(P, 0.01, 6),
+    "k0": estimate(K0, 0.02, 9),
+    "k2": estimate(K2, 0.03, 9),
+    "k1": estimate(P - K2 / P, 0.03, 9),
+    "re_sw_exponent": [
+        {"alpha": 0.5, "A_star": 0.025, "value": 1.333, "stderr": 0.001, "n": 5},
+        {"alpha": 2.0, "A_star": 0.2, "value": 1.333, "stderr": 0.001, "n": 5},
+    ],
+}
+
+
+def check_png(path):
+    assert path.is_file()
+    data = path.read_bytes()
+    assert data[:8] == PNG
+    assert len(data) > 10_000, f"{path.name} is only {len(data)} bytes"
+
+
+def test_all_figures_written(tmp_path):
+    out = tmp_path / "figs"
+    paths = sweep_figures(synthetic_cases(), FIT, out)
+    assert sorted(p.name for p in paths) == sorted(ALL)
+    for name in ALL:
+        check_png(out / name)
+    assert sorted(p.name for p in out.iterdir()) == sorted(ALL)
+
+
+def test_vortex_only_and_empty_fit(tmp_path):
+    cases = [c for c in synthetic_cases() if c["study"] == "vortex-drag"]
+    paths = sweep_figures(cases, {}, tmp_path)
+    assert sorted(p.name for p in paths) == ["st_vs_astar.png", "st_vs_sw.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["st_vs_astar.png", "st_vs_sw.png"]
+    for p in paths:
+        check_png(p)
+
+
+def test_unlabelled_cases_classified_by_drag(tmp_path):
+    cases = synthetic_cases()
+    for c in cases:
+        del c["study"]
+    paths = sweep_figures(cases, FIT, tmp_path)
+    assert sorted(p.name for p in paths) == sorted(ALL)

@@ -1,0 +1,155 @@
+"""Sweeps: presets end to end, the result cache, an external Dask cluster, failed cases."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from fmu import sweep
+from fmu.schema import Spec
+
+BIN = Path(sys.executable).parent
+
+
+def small_cases(n=4, max_periods=30):
+    """Fast free-swimming cases (coarse numerics) with different C_P."""
+    return [
+        (
+            None,
+            Spec.model_validate(
+                {
+                    "drag": {"cp": 0.01 * (i + 1)},
+                    "numerics": {
+                        "panels": 10,
+                        "steps_per_period": 20,
+                        "max_periods": max_periods,
+                        "tolerance": 1e-2,
+                    },
+                }
+            ),
+        )
+        for i in range(n)
+    ]
+
+
+def test_paper_quick_end_to_end(tmp_path):
+    out = tmp_path / "paper"
+    p = subprocess.run(
+        [str(BIN / "flexswim"), "sweep", "paper", "--quick", "--out", str(out), "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    doc = json.loads((out / "results.json").read_text())
+    fit = doc["fit"]
+    for name in ("p", "k0", "k1", "k2", "k3", "alpha_crossover"):
+        assert set(fit[name]) >= {"value", "stderr", "n"}, name
+        assert fit[name]["n"] >= 1
+    assert fit["re_sw_exponent"] and all(
+        {"alpha", "A_star", "value", "stderr", "n"} <= set(e) for e in fit["re_sw_exponent"]
+    )
+    assert len(doc["cases"]) == len(sweep.preset_cases("paper", quick=True))
+    for case in doc["cases"]:
+        assert case["hash"] and case["spec"] and case["study"] in sweep.STUDIES
+    assert doc["provenance"]["version"] and doc["provenance"]["machine"]
+    rows = (out / "cases.csv").read_text().splitlines()
+    assert len(rows) == 1 + len(doc["cases"])
+    for name in ("st_vs_sw", "st_vs_astar", "st_vs_astar_cp", "linearised", "re_vs_sw", "collapse"):
+        assert (out / f"{name}.png").stat().st_size > 10000, name
+    assert "k0" in p.stdout  # the fit table
+
+
+def test_rerun_computes_only_the_missing_cases(tmp_path):
+    cases = small_cases(4)
+    first = sweep.run_sweep(cases[:2], tmp_path / "cache", workers=1)
+    assert first["provenance"]["computed"] == 2
+    again = sweep.run_sweep(cases, tmp_path / "cache", workers=1)
+    assert again["provenance"]["computed"] == 2 and again["provenance"]["cached"] == 2
+    assert [c["St"] for c in again["cases"][:2]] == [c["St"] for c in first["cases"]]
+
+
+def test_a_failed_case_is_reported_and_left_out_of_the_fits(tmp_path):
+    cases = small_cases(3) + small_cases(1, max_periods=2)
+    doc = sweep.run_sweep(cases, tmp_path / "cache", workers=1)
+    bad = doc["cases"][-1]
+    assert bad["converged"] is False and "not steady after 2 periods" in bad["failure"]
+    assert doc["fit"]["n_cases"] == 4 and doc["fit"]["n_used"] == 3
+
+
+def _wait_for(path: Path, timeout: float = 60.0) -> None:
+    t = time.monotonic()
+    while not path.exists():
+        if time.monotonic() - t > timeout:
+            raise TimeoutError(f"{path} did not appear")
+        time.sleep(0.2)
+
+
+def test_external_dask_cluster_gives_identical_results(tmp_path):
+    dask = BIN / "dask"
+    if not dask.exists():
+        pytest.skip("the dask command line is not installed in this environment")
+    sched_file = tmp_path / "scheduler.json"
+    env = dict(os.environ)
+    procs = [
+        subprocess.Popen(
+            [
+                str(dask),
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
+        )
+    ]
+    try:
+        _wait_for(sched_file)
+        address = json.loads(sched_file.read_text())["address"]
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        str(dask),
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    env=env,
+                )
+            )
+        from distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        cases = small_cases(4)
+        external = sweep.run_sweep(cases, tmp_path / "ext", scheduler=address)
+        embedded = sweep.run_sweep(cases, tmp_path / "emb", workers=2)
+        assert external["provenance"]["computed"] == 4
+        for a, b in zip(external["cases"], embedded["cases"], strict=True):
+            assert a["St"] == b["St"] and a["U"] == b["U"] and a["periods"] == b["periods"]
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
