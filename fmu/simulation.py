@@ -44,6 +44,7 @@ RECORD_FIELDS = (
 
 
 NEWTON_TOL = 1e-10
+NEWTON_STALL = 1e-8
 NEWTON_MAX_ITER = 60
 
 
@@ -173,8 +174,18 @@ class Simulation:
         slip = None
         extra = np.zeros(2)
         scale = max(float(np.abs(guess).max()), self.inputs.frequency * self.spec.body.length)
+        best = math.inf
+        stalled = 0
+        omega = 1.0  # Aitken (Irons-Tuck) relaxation factor
+        d_prev = None
+        # The position comes from a predicted velocity (quadratic extrapolation of the last three)
+        # and stays fixed while the velocity is iterated: with wake vortices close to a slow body,
+        # moving the body with each iterate makes the map non-contractive. The error is that of
+        # the predictor in dX/dt = U, O(dt^3) per step.
+        vel = [m[1] for m in hist]
+        u_pred = 3 * vel[-1] - 3 * vel[-2] + vel[-3] if len(vel) >= 3 else vel[-1]
+        position = (u_pred - pos_hist) / w[-1]
         for _ in range(NEWTON_MAX_ITER):
-            position = (guess - pos_hist) / w[-1]
             body = self.body_state(theta, position, guess)
             drag, slope = parasitic_drag(self, guess[0])
             newton = Newton(self.mass, vel_hist, guess, drag, slope, extra, slip, lateral_free)
@@ -184,11 +195,23 @@ class Simulation:
             slip = sol.slip
             if self.spec.numerics.leading_edge_suction:
                 extra = sol.suction
-            guess = new
+            # Aitken's dynamic relaxation: plain steps where the fixed point contracts fast, damped
+            # ones where it oscillates (through the lagged drag and slip terms near U = 0).
+            d = new - guess
+            if d_prev is not None:
+                dd = d - d_prev
+                denom = float(dd @ dd)
+                if denom > 0.0:
+                    omega = min(max(-omega * float(d_prev @ dd) / denom, 0.05), 1.0)
+            guess = guess + omega * d
+            d_prev = d
             if not np.isfinite(change):
                 break
-            if change <= NEWTON_TOL * max(scale, float(np.abs(new).max())):
-                position = (guess - pos_hist) / w[-1]
+            # Converged, or stalled at round-off (no progress for 5 iterations, below 1e-8).
+            bound = max(scale, float(np.abs(new).max()))
+            stalled = stalled + 1 if change >= best else 0
+            best = min(best, change)
+            if change <= NEWTON_TOL * bound or (stalled >= 5 and best <= NEWTON_STALL * bound):
                 body = self.body_state(theta, position, guess)
                 return position, guess, body, sol
         self.status = "failed"

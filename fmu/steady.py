@@ -7,9 +7,11 @@ of the mean divided by (1 - r), r the ratio of the last two changes (Aitken's es
 geometric approach; r is clipped to [0, 0.95], so a slow approach is never mistaken for a
 converged one). The run has converged once the residual stayed below ``numerics.tolerance`` for
 STEADY_PERIODS consecutive periods (and at least MIN_PERIODS periods were run); it stops then, or
-at ``numerics.max_periods`` with ``converged: false``. A simulation that fails (non-finite state,
-Newton coupling that does not converge) also returns a result, with ``converged: false`` and the
-reason in ``failure``; nothing raises out of :func:`run`.
+at ``numerics.max_periods`` with ``converged: false``. A run whose period means fluctuate without
+drift is judged statistically instead (see _Phase.stationary): the result is then the mean over
+the last NOISE_WINDOW periods, converged when its standard error is within the tolerance.
+A simulation that fails (non-finite state, Newton coupling that does not converge) also returns a
+result, with ``converged: false`` and the reason in ``failure``; nothing raises out of run().
 
 Accelerated start (``accelerate=True``, the default for free swimmers). The approach to steady
 speed is slow because of the body's axial inertia (a thin body has no axial added mass). The run
@@ -35,6 +37,7 @@ from .simulation import Simulation, SimulationFailed
 
 STEADY_PERIODS = 3
 MIN_PERIODS = 5
+NOISE_WINDOW = 20
 FAST_MASS = 0.01  # M / (rho L^2) of the accelerated first phase
 FAST_TOLERANCE = 10.0  # the first phase stops at this multiple of the tolerance
 
@@ -91,6 +94,38 @@ class _Phase:
     def steady(self) -> bool:
         return len(self.means) >= MIN_PERIODS and self.calm >= STEADY_PERIODS
 
+    def stationary(self) -> tuple[bool, str | None]:
+        """Is the approach over although the residual criterion is not met? (statistical test)
+
+        Over the last NOISE_WINDOW periods: no significant linear trend (|slope| < 2 standard
+        errors). Then the mean over the window estimates the steady mean with the standard error
+        std / sqrt(window): below the tolerance (relative) it counts as converged, else the run
+        stops unconverged with the scatter as its reason (e.g. a body that barely moves, whose mean
+        speed is a small difference of wake-driven fluctuations). Returns (stop, failure).
+        """
+        w = NOISE_WINDOW
+        if len(self.means) < 2 * w:
+            return False, None
+        y = np.asarray(self.means[-w:])
+        x = np.arange(w, dtype=float)
+        slope, icpt = np.polyfit(x, y, 1)
+        resid = y - (slope * x + icpt)
+        se_slope = math.sqrt(float(resid @ resid) / (w - 2) / float(((x - x.mean()) ** 2).sum()))
+        if abs(slope) >= 2 * se_slope:
+            return False, None
+        scale = max(abs(float(y.mean())), 1e-300)
+        se_mean = float(y.std(ddof=1)) / math.sqrt(w) / scale
+        self.residual = se_mean
+        self.window = w
+        if se_mean <= self.tolerance:
+            return True, None
+        return True, (
+            f"stationary but noisy: the mean of the last {w} periods, {y.mean():.4g}, has a standard "
+            f"error of {se_mean:.2%} > tolerance {self.tolerance:g} (no significant drift)"
+        )
+
+    window = 1  # periods averaged for the result
+
 
 def run(
     spec: Spec,
@@ -130,6 +165,14 @@ def run(
             if progress is not None:
                 label = "fast start, " if phases[0] == "fast" else ""
                 progress(k / spec.numerics.max_periods, f"{label}period {k}: residual {phase.residual:.1e}")
+            stop, noise = phase.stationary() if not phase.steady else (False, None)
+            if stop and phases[0] == "fast":
+                phase.calm = STEADY_PERIODS  # as steady as it gets: go on with the true inertia
+            elif stop and noise is None:
+                phase.calm = STEADY_PERIODS  # statistically steady: the window mean is the result
+            elif stop:
+                failure = noise
+                break
             if phase.steady:
                 if phases[0] == "fast":
                     phases.pop(0)
@@ -140,16 +183,23 @@ def run(
     except SimulationFailed as exc:
         failure = str(exc)
     converged = failure is None and phases == ["true"] and phase.steady
-    result = summarise(sim, k, phase.residual, converged, failure, t_wall)
+    result = summarise(sim, k, phase.residual, converged, failure, t_wall, window=phase.window)
     if keep_simulation:
         result["simulation"] = sim
     return result
 
 
 def summarise(
-    sim: Simulation, periods: int, residual: float, converged: bool, failure: str | None, t_wall: float
+    sim: Simulation,
+    periods: int,
+    residual: float,
+    converged: bool,
+    failure: str | None,
+    t_wall: float,
+    window: int = 1,
 ) -> dict:
-    """The steady-state result from the last complete period of a simulation."""
+    """The steady-state result: means over the last ``window`` complete periods (1, or the
+    statistical window of a stationary but fluctuating run)."""
     spec = sim.spec
     n = spec.numerics.steps_per_period
     rec = sim.records()
@@ -173,11 +223,14 @@ def summarise(
     }
     if periods >= 1:
         k = periods - 1
-        U = period_mean(rec["U"], n, k)
+        w = min(window, periods)
+        seg = slice(1 + (k + 1 - w) * n, 1 + (k + 1) * n)
+        U = float(rec["U"][seg].mean())
         result.update(
             U=U,
-            thrust=period_mean(rec["thrust"], n, k),
-            drag=period_mean(rec["drag"], n, k),
+            thrust=float(rec["thrust"][seg].mean()),
+            drag=float(rec["drag"][seg].mean()),
+            averaged_periods=w,
             V_amplitude=0.5 * float(np.ptp(rec["V"][1 + k * n : 1 + (k + 1) * n])),
             Re=abs(U) * L / nu,
             St=f * A / U if U > 0 else None,
