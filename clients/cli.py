@@ -167,23 +167,10 @@ def _json_default(obj: Any) -> Any:
 
 
 def _print_table(result: dict) -> None:
-    keys = [
-        "St",
-        "Re",
-        "Sw",
-        "A_star",
-        "U",
-        "thrust",
-        "drag",
-        "thrust_coefficient",
-        "lift_coefficient_amplitude",
-        "periods",
-        "converged",
-        "residual",
-        "failure",
-    ]
-    for k in keys:
-        if k in result:
+    from fmu.steady import RESULT_FIELDS, TOWED_FIELDS
+
+    for k in (*RESULT_FIELDS, *TOWED_FIELDS, "failure"):
+        if k in result and k != "spec":
             v = result[k]
             print(f"{k:28s} {v:.6g}" if isinstance(v, float) else f"{k:28s} {v}")
 

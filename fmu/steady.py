@@ -43,6 +43,23 @@ FAST_TOLERANCE = 10.0  # the first phase stops at this multiple of the tolerance
 
 Progress = Callable[[float, str], None]
 
+# The result fields of INTERFACES.md (a towed run adds TOWED_FIELDS); others are extras.
+RESULT_FIELDS = (
+    "St",
+    "Re",
+    "Sw",
+    "A_star",
+    "U",
+    "thrust",
+    "drag",
+    "periods",
+    "converged",
+    "residual",
+    "spec",
+    "version",
+)
+TOWED_FIELDS = ("thrust_coefficient", "lift_coefficient_amplitude")
+
 
 def period_mean(series: np.ndarray, steps_per_period: int, k: int) -> float:
     """Mean of the k-th complete period of a per-step series whose sample 0 is t = 0."""

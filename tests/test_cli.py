@@ -8,6 +8,23 @@ import pytest
 
 from clients.cli import main
 
+# The result fields INTERFACES.md promises, written out independently of the implementation.
+CONTRACT = (
+    "St",
+    "Re",
+    "Sw",
+    "A_star",
+    "U",
+    "thrust",
+    "drag",
+    "periods",
+    "converged",
+    "residual",
+    "spec",
+    "version",
+)
+TOWED = ("thrust_coefficient", "lift_coefficient_amplitude")
+
 
 def run_cli(*args):
     return subprocess.run(
@@ -19,23 +36,8 @@ def test_towed_simulate_prints_one_json_document_with_the_towed_fields():
     p = run_cli("simulate", "--towed-speed", "0.7", "--max-periods", "8", "--tolerance", "0.01", "--json")
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)  # exactly one document: json.loads refuses trailing data
-    for key in (
-        "St",
-        "Re",
-        "Sw",
-        "A_star",
-        "U",
-        "thrust",
-        "drag",
-        "periods",
-        "converged",
-        "residual",
-        "spec",
-        "version",
-        "thrust_coefficient",
-        "lift_coefficient_amplitude",
-    ):
-        assert key in doc
+    for key in (*CONTRACT, *TOWED):
+        assert key in doc, key
     assert doc["U"] == pytest.approx(0.7)
     assert doc["St"] == pytest.approx(1.0 * 0.2 / 0.7)
     assert doc["thrust_coefficient"] == pytest.approx(doc["thrust"] / (0.5 * 1000 * 0.7**2))
@@ -64,20 +66,7 @@ def test_free_simulate_json_has_every_result_field_and_plot_writes_a_png(tmp_pat
     p = run_cli("simulate", "--amplitude", "0.2", "--cp", "0.01", "--json", "--plot", str(png))
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)
-    for key in (
-        "St",
-        "Re",
-        "Sw",
-        "A_star",
-        "U",
-        "thrust",
-        "drag",
-        "periods",
-        "converged",
-        "residual",
-        "spec",
-        "version",
-    ):
+    for key in CONTRACT:
         assert doc[key] is not None, key
     assert doc["converged"] is True and doc["spec"]["drag"]["cp"] == 0.01
     assert doc["St"] == pytest.approx(doc["spec"]["gait"]["frequency"] * 0.2 / doc["U"])
