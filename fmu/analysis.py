@@ -124,10 +124,16 @@ def st_pressure_prediction(a_star, cp, p: float, k0: float, k2: float):
 
 
 def st_friction_prediction(a_star, alpha, re, k1: float, k2: float, k3: float):
-    """St = 0.5 k1 A* (1 + sqrt(1 + 4 k2/k1^2 + 16 alpha k3 / (3 sqrt(Re) k1^2 A*^2)))."""
+    """The positive root of St^2 - k1 A* St - (k2 A*^2 + k3 (4/3) alpha / sqrt(Re)) = 0:
+
+        St = 0.5 (k1 A* + sqrt(k1^2 A*^2 + 4 (k2 A*^2 + k3 (4/3) alpha / sqrt(Re)))),
+
+    which is MODEL.md's 0.5 k1 A* (1 + sqrt(1 + 4 k2/k1^2 + 16 alpha k3 / (3 sqrt(Re) k1^2 A*^2)))
+    when k1 > 0, and stays valid when the fitted k1 is negative.
+    """
     a_star, alpha, re = (np.asarray(v, float) for v in (a_star, alpha, re))
-    inner = 1 + 4 * k2 / k1**2 + 16 * alpha * k3 / (3 * np.sqrt(re) * k1**2 * a_star**2)
-    return 0.5 * k1 * a_star * (1 + np.sqrt(inner))
+    rest = k2 * a_star**2 + k3 * (4.0 / 3.0) * alpha / np.sqrt(re)
+    return 0.5 * (k1 * a_star + np.sqrt(k1**2 * a_star**2 + 4.0 * rest))
 
 
 def friction_limit(alpha, re, k3: float):

@@ -11,7 +11,8 @@ kept in the results with its reason and left out of the fits.
 Presets (MODEL.md section 6): ``vortex-drag`` (no parasitic drag, A* in [0.01, 0.3], Sw in
 [1e2, 1e8] through the viscosity), ``pressure-drag`` (C_P in [0.001, 0.1], alpha = 0, M = 100 kg/m,
 L = 1 m, f = 1 Hz), ``skin-friction`` (C_P = 0, alpha in {1, 2, 4, 8, 16}, A* in {0.025, 0.2},
-Sw in [1e1, 1e4] through the frequency, M = 0.08 kg/m, L = 0.08 m) and ``paper`` (all three).
+Sw in [1e1, 1e4] through the frequency, M = 0.08 kg/m, L = 0.08 m, tolerance 5e-3) and ``paper``
+(all three).
 ``quick`` shrinks each grid and loosens the numerics (for tests and a first look).
 """
 
@@ -38,18 +39,25 @@ STUDIES = ("vortex-drag", "pressure-drag", "skin-friction")
 PRESETS = (*STUDIES, "paper")
 Progress = Callable[[int, int, str], None]
 
+# The laminar runs at small amplitude and low Re keep fluctuating by ~0.1-1 % from period to period
+# (their speed is a small difference of wake-driven forces): St is asked to 0.5 % there.
+SKIN_FRICTION_TOLERANCE = 5e-3
 # Quick runs: coarse numerics, loose tolerance. Same physics, so the numbers are indicative only.
 _QUICK_NUMERICS = {"panels": 10, "steps_per_period": 20, "max_periods": 40, "tolerance": 1e-2}
 
 
 def _spec(study: str, amplitude_star: float, quick: bool, **fields: Any) -> tuple[str, Spec]:
     L = fields.pop("length", 1.0)
+    numerics = dict(_QUICK_NUMERICS if quick else {})
+    if "tolerance" in fields:
+        tol = fields.pop("tolerance")
+        numerics["tolerance"] = max(tol, numerics.get("tolerance", 0.0))
     data: dict[str, Any] = {
         "gait": {"amplitude": amplitude_star * L, "frequency": fields.pop("frequency", 1.0)},
         "body": {"length": L, "mass": fields.pop("mass", 100.0)},
         "fluid": {"viscosity": fields.pop("viscosity", 1e-6)},
         "drag": {"cp": fields.pop("cp", 0.0), "alpha": fields.pop("alpha", 0.0)},
-        "numerics": dict(_QUICK_NUMERICS if quick else {}),
+        "numerics": numerics,
     }
     if fields:
         raise TypeError(f"unknown preset fields {sorted(fields)}")
@@ -80,7 +88,19 @@ def preset_cases(name: str, quick: bool = False) -> list[tuple[str, Spec]]:
         sws = [1e2, 1e3, 1e4] if quick else [1e1, 1e2, 1e3, 1e4]
         for alpha, a, sw in itertools.product(alphas, [0.025, 0.2], sws):
             f = sw * nu / (2 * math.pi * a * L * L)
-            cases.append(_spec(name, a, quick, length=L, mass=0.08, alpha=alpha, frequency=f, viscosity=nu))
+            cases.append(
+                _spec(
+                    name,
+                    a,
+                    quick,
+                    length=L,
+                    mass=0.08,
+                    alpha=alpha,
+                    frequency=f,
+                    viscosity=nu,
+                    tolerance=SKIN_FRICTION_TOLERANCE,
+                )
+            )
     return cases
 
 

@@ -153,3 +153,34 @@ def test_external_dask_cluster_gives_identical_results(tmp_path):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_a_killed_sweep_resumes_from_its_cache(tmp_path):
+    """Kill the CLI (and its worker processes) once some cases are cached; the rerun computes
+    only the rest."""
+    specs = [
+        {
+            "drag": {"cp": 0.01 * (i + 1)},
+            "numerics": {"panels": 10, "steps_per_period": 20, "max_periods": 30, "tolerance": 1e-2},
+        }
+        for i in range(6)
+    ]
+    sweep_file = tmp_path / "six.json"
+    sweep_file.write_text(json.dumps(specs))
+    out = tmp_path / "out"
+    cmd = [str(BIN / "flexswim"), "sweep", str(sweep_file), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    cache = out / "cache"
+    t = time.monotonic()
+    while len(list(cache.glob("*.json"))) < 2:
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        assert time.monotonic() - t < 300
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    done_before = len(list(cache.glob("*.json")))
+    assert 2 <= done_before < 6
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    prov = json.loads((out / "results.json").read_text())["provenance"]
+    assert prov["cached"] == done_before and prov["computed"] == 6 - done_before
