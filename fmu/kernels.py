@@ -99,12 +99,6 @@ def add_multipole_velocity(tx, ty, xc, yc, coef, out_u, out_v):  # pragma: no co
 
 
 @njit(**_JIT)
-def solve_dense(A, b):  # pragma: no cover - jitted
-    """x with A x = b (LU with partial pivoting, LAPACK through numba): no Python overhead."""
-    return np.linalg.solve(A, b)
-
-
-@njit(**_JIT)
 def segment_velocity(px, py, xa, ya, ex, ey, h):  # pragma: no cover - jitted
     """Velocity per unit circulation at points p of a uniform vortex segment from a along e, length h.
 

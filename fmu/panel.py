@@ -10,8 +10,10 @@ head. Kutta: the first wake panel continues the last body panel's doublet, so th
 no vortex and the shed circulation appears as one new wake vortex per step. The body unknowns are
 Gamma_0 .. Gamma_(N-1); mu_j = -sum_(k<=j) Gamma_k and the bound circulation is -mu_(N-1).
 
-One step (t_n -> t_(n+1)), second order in dt:
-1. convect the wake with Adams-Bashforth 2 from the velocities at t_n (desingularised kernel);
+One step (t_n -> t_(n+1)):
+1. convect the free wake with Adams-Bashforth (order WAKE_ORDER) from the velocities at t_n
+   (desingularised kernel); vortices still upstream of the tail node ("attached") ride with the
+   tail instead, one shed-segment length further per step, until they pass it;
 2. the circulation shed during the step is a uniform vortex segment along the tail tangent, of
    length (relative tangential fluid speed at the tail) * dt, starting where the lattice
    consistency condition of :func:`shed_segment` puts it; the collocation points feel it as a
@@ -20,7 +22,7 @@ One step (t_n -> t_(n+1)), second order in dt:
 3. solve no-penetration at the N collocation points plus Kelvin (total circulation zero) for the N
    body vortices and the new one;
 4. forces: pressure jump delta_p = rho (D mu/Dt + (v_mean - v_sheet).t d(mu)/ds) on each panel, with
-   D mu/Dt by second-order backward differences, and the vortex-impulse force
+   D mu/Dt by backward differences of order BACKWARD_ORDER, and the vortex-impulse force
    F = -d/dt rho sum Gamma (y, -x) over body and wake as an independent check. Their difference,
    projected on the head tangent, is the leading-edge suction.
 Far wake: vortices more than ``wake_cutoff`` body lengths behind the tail are frozen: they no longer
@@ -32,7 +34,6 @@ difference of the doublets turns each such switch into a force spike.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -137,9 +138,6 @@ class Wake:
             ga = self.gamma[self.attached]
             out = out + np.array([ga @ y_att, -(ga @ x_att)])
         return out
-
-    def copy(self) -> Wake:
-        return copy.deepcopy(self)
 
     def cluster_frozen(self, tail_x: float, tail_y: float) -> None:
         """Summarise each full block of CLUSTER_SIZE frozen vortices by a multipole expansion.

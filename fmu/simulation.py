@@ -43,6 +43,7 @@ RECORD_FIELDS = (
 )
 
 
+AMPLITUDE_RAMP_PERIODS = 1.0  # a new amplitude input is reached over this many beat periods
 NEWTON_TOL = 1e-10
 NEWTON_STALL = 1e-8
 NEWTON_MAX_ITER = 60
@@ -113,27 +114,76 @@ class Simulation:
         self._rec = np.empty((1024, len(RECORD_FIELDS)))  # one row per recorded instant
         self._n_rec = 0
         self.solution: FlowSolution | None = None
+        self._ramp: tuple[float, float, float, float] | None = None  # (t0, A0, A1, duration)
         self._motion: list[tuple[np.ndarray, np.ndarray]] = []  # (position, velocity), last few
 
     # -- inputs ---------------------------------------------------------------------------------
     def set_inputs(self, **changes: float) -> None:
-        """Change amplitude (m), frequency (Hz), cp or alpha from the next step on."""
+        """Change amplitude (m), frequency (Hz), cp or alpha from the next step on.
+
+        Values are validated against the schema on the whole spec (pydantic ValidationError naming
+        the field and its range). The frequency acts at once (the phase is integrated, so the shape
+        stays continuous); a new amplitude is approached over AMPLITUDE_RAMP_PERIODS beat periods
+        (half-cosine ramp), with the ramp's rate in the body velocities, so shape and no-penetration stay
+        consistent (an instant change would make the spine jump).
+        """
         unknown = set(changes) - {"amplitude", "frequency", "cp", "alpha"}
         if unknown:
             raise KeyError(f"unknown inputs {sorted(unknown)}; allowed: amplitude, frequency, cp, alpha")
-        self.inputs = replace(self.inputs, **changes)
-        if "amplitude" in changes:
-            field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
-            self.gait = replace(self.gait, **{field: changes["amplitude"]})
+        data = self.spec.model_dump()
+        amp_field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
+        for k, v in changes.items():
+            section, name = (
+                ("drag", k) if k in ("cp", "alpha") else ("gait", amp_field if k == "amplitude" else k)
+            )
+            data[section][name] = v
+        Spec.model_validate(data)
+        if "amplitude" in changes and changes["amplitude"] != self.inputs.amplitude:
+            a_now, _ = self.amplitude_at(self.t)
+            ramp = AMPLITUDE_RAMP_PERIODS / changes.get("frequency", self.inputs.frequency)
+            self._ramp = (self.t, a_now, float(changes["amplitude"]), ramp)
+        self.inputs = replace(self.inputs, **{k: float(v) for k, v in changes.items()})
+
+    def amplitude_at(self, t: float) -> tuple[float, float]:
+        """Gait amplitude (m) and its rate (m/s) at time t, following the current ramp."""
+        if self._ramp is None:
+            return self.inputs.amplitude, 0.0
+        t0, a0, a1, duration = self._ramp
+        s = (t - t0) / duration
+        if s >= 1.0 - 1e-9:  # steps summing to the ramp's duration land on its end
+            return a1, 0.0
+        # Half-cosine: the rate is continuous (zero at both ends), so the body accelerates smoothly.
+        c = 0.5 * (1.0 - math.cos(math.pi * s))
+        return a0 + (a1 - a0) * c, (a1 - a0) * 0.5 * math.pi * math.sin(math.pi * s) / duration
+
+    def _gait_with(self, amplitude: float):
+        field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
+        if getattr(self.gait, field) != amplitude:
+            self.gait = replace(self.gait, **{field: amplitude})
+        return self.gait
 
     @property
     def omega(self) -> float:
         return 2.0 * math.pi * self.inputs.frequency
 
     # -- kinematics -----------------------------------------------------------------------------
-    def body_state(self, theta: float, position: np.ndarray, velocity: np.ndarray) -> BodyState:
-        x, y, u, v = self.gait.shape(theta, self.omega)
+    def body_state(
+        self, theta: float, position: np.ndarray, velocity: np.ndarray, t: float | None = None
+    ) -> BodyState:
+        """Nodes in the inertial frame at phase theta (and time t, for an amplitude ramp)."""
+        amp, rate = self.amplitude_at(self.t if t is None else t)
+        x, y, u, v = self._gait_with(amp).shape(theta, self.omega)
+        if rate:
+            # d(shape)/dA by a central difference: the wave's x depends on A through sqrt(1 - y'^2).
+            eps = 1e-6 * max(amp, 1e-3 * self.spec.body.length)
+            xp, yp, _, _ = replace(self.gait, **self._amp_kw(amp + eps)).shape(theta, self.omega)
+            xm, ym, _, _ = replace(self.gait, **self._amp_kw(amp - eps)).shape(theta, self.omega)
+            u = u + rate * (xp - xm) / (2 * eps)
+            v = v + rate * (yp - ym) / (2 * eps)
         return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1])
+
+    def _amp_kw(self, amplitude: float) -> dict:
+        return {"amplitude" if isinstance(self.gait, TravellingWave) else "heave": amplitude}
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, dt: float | None = None) -> None:
@@ -149,7 +199,7 @@ class Simulation:
             velocity = self.velocity
             position = self.position + h * velocity
             self.flow.convect_wake(h)
-            body = self.body_state(theta, position, velocity)
+            body = self.body_state(theta, position, velocity, t)
             sol = self.flow.solve(body, t)
         else:
             self.flow.convect_wake(h)
@@ -186,7 +236,7 @@ class Simulation:
         u_pred = 3 * vel[-1] - 3 * vel[-2] + vel[-3] if len(vel) >= 3 else vel[-1]
         position = (u_pred - pos_hist) / w[-1]
         for _ in range(NEWTON_MAX_ITER):
-            body = self.body_state(theta, position, guess)
+            body = self.body_state(theta, position, guess, t)
             drag, slope = parasitic_drag(self, guess[0])
             newton = Newton(self.mass, vel_hist, guess, drag, slope, extra, slip, lateral_free)
             sol = self.flow.solve(body, t, newton)
@@ -212,7 +262,7 @@ class Simulation:
             stalled = stalled + 1 if change >= best else 0
             best = min(best, change)
             if change <= NEWTON_TOL * bound or (stalled >= 5 and best <= NEWTON_STALL * bound):
-                body = self.body_state(theta, position, guess)
+                body = self.body_state(theta, position, guess, t)
                 return position, guess, body, sol
         self.status = "failed"
         self.failure = (

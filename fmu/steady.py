@@ -61,11 +61,6 @@ RESULT_FIELDS = (
 TOWED_FIELDS = ("thrust_coefficient", "lift_coefficient_amplitude")
 
 
-def period_mean(series: np.ndarray, steps_per_period: int, k: int) -> float:
-    """Mean of the k-th complete period of a per-step series whose sample 0 is t = 0."""
-    return float(series[1 + k * steps_per_period : 1 + (k + 1) * steps_per_period].mean())
-
-
 def first_harmonic(t: np.ndarray, f: np.ndarray, omega: float) -> complex:
     """Complex amplitude X of f(t) ~ Im(X exp(i omega t)) over whole periods sampled uniformly."""
     return complex(2j * np.mean(f * np.exp(-1j * omega * t)))
