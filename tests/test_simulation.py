@@ -42,8 +42,10 @@ def test_amplitude_ramp_is_continuous_and_its_rate_is_in_the_velocities():
     ramp = shapes(sim, 41)  # one period = the ramp, and one step past it
     dt = sim.dt
     for (x0, y0, u0, v0), (x1, y1, u1, v1) in zip(ramp[:-1], ramp[1:], strict=True):
-        # Trapezoidal check of dx/dt = u on the relative shape: O(dt^2) with the ramp rate included.
+        # Trapezoidal check of d(shape)/dt = velocity: O(dt^2) with the ramp rate included (without
+        # it the lateral error would be 5 %).
         assert np.abs((y1 - y0) / dt - 0.5 * (v0 + v1)).max() < 0.005 * np.abs(v1).max()
+        assert np.abs((x1 - x0) / dt - 0.5 * (u0 + u1)).max() < 0.005 * np.abs(v1).max()
     a, rate = sim.amplitude_at(sim.t)
     assert a == 0.2 and rate == 0.0
     assert AMPLITUDE_RAMP_PERIODS == 1.0
