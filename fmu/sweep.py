@@ -34,6 +34,7 @@ import numpy as np
 from . import __version__
 from . import analysis as an
 from .schema import Spec
+from .steady import RESULT_FIELDS
 
 STUDIES = ("vortex-drag", "pressure-drag", "skin-friction")
 PRESETS = (*STUDIES, "paper")
@@ -356,24 +357,20 @@ def fit_cases(cases: list[dict]) -> dict:
 
 
 # -- output ----------------------------------------------------------------------------------------
+# One row per case: the scalar result fields, then the spec fields the presets vary.
+SPEC_COLUMNS = {
+    "cp": ("drag", "cp"),
+    "alpha": ("drag", "alpha"),
+    "length": ("body", "length"),
+    "mass": ("body", "mass"),
+    "frequency": ("gait", "frequency"),
+    "viscosity": ("fluid", "viscosity"),
+}
 CSV_FIELDS = (
     "study",
     "hash",
-    "converged",
-    "St",
-    "Re",
-    "Sw",
-    "A_star",
-    "U",
-    "thrust",
-    "drag",
-    "periods",
-    "cp",
-    "alpha",
-    "length",
-    "mass",
-    "frequency",
-    "viscosity",
+    *(f for f in RESULT_FIELDS if f not in ("spec", "version")),
+    *SPEC_COLUMNS,
     "wall_time",
     "failure",
 )
@@ -391,14 +388,7 @@ def write_outputs(doc: dict, out_dir: str | Path, figures: bool = True) -> list[
         for c in doc["cases"]:
             s = c.get("spec", {})
             row = {k: c.get(k) for k in CSV_FIELDS}
-            row.update(
-                cp=s.get("drag", {}).get("cp"),
-                alpha=s.get("drag", {}).get("alpha"),
-                length=s.get("body", {}).get("length"),
-                mass=s.get("body", {}).get("mass"),
-                frequency=s.get("gait", {}).get("frequency"),
-                viscosity=s.get("fluid", {}).get("viscosity"),
-            )
+            row.update({col: s.get(sec, {}).get(name) for col, (sec, name) in SPEC_COLUMNS.items()})
             w.writerow(row)
     if figures:
         from .figures import sweep_figures
