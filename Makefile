@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint bench reproduce clean
+.PHONY: install test lint bench reproduce fmu clean
 
 $(STAMP): pyproject.toml requirements/constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,9 @@ bench: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/flexswim sweep paper --out results/paper
+
+fmu: $(STAMP)
+	$(BIN)/flexswim fmu build -o build/Swimmer.fmu
 
 clean:
 	rm -rf $(VENV) build *.egg-info

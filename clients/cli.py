@@ -232,6 +232,18 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fmu_build(args: argparse.Namespace) -> int:
+    if args.output.suffix != ".fmu":
+        raise UsageError(f"--output {args.output}: an FMU file name must end in .fmu")
+    try:
+        from fmu.fmi import build_fmu
+    except ImportError as exc:  # pythonfmu is an optional dependency
+        raise UsageError(f"building an FMU needs the 'fmu' extra (pip install flexswim[fmu]): {exc}") from exc
+    path = build_fmu(args.output)
+    print(f"flexswim: wrote {path}", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexswim", description="Self-propelled flexible swimmer (2D panel method).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -268,6 +280,14 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--json", action="store_true", help="print the fit as one JSON document")
     f.add_argument("--write", action="store_true", help="store the new fit back into the file")
     f.set_defaults(func=cmd_fit)
+
+    m = sub.add_parser("fmu", help="the FMI 2.0 co-simulation FMU of the swimmer")
+    msub = m.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
+    b = msub.add_parser("build", help="write the FMU (model name Swimmer)")
+    b.add_argument(
+        "-o", "--output", type=Path, default=Path("Swimmer.fmu"), help="FMU file (default Swimmer.fmu)"
+    )
+    b.set_defaults(func=cmd_fmu_build)
     return p
 
 

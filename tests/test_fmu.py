@@ -1,0 +1,356 @@
+"""The Swimmer FMU (fmu.fmi, fmu.flexswim_swimmer_fmu) in fmpy and libcosimpy hosts.
+
+Small numerics throughout (10 panels, 20 steps per period). The FMU is built once per session.
+The reference for the step-loop tests is the Python Simulation driven directly with the same steps.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+
+from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (  # noqa: E402
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+)
+
+from fmu import simulation as simulation_module  # noqa: E402  (the host's package: the FMU reuses it)
+from fmu.fmi import build_fmu  # noqa: E402
+from fmu.schema import Spec  # noqa: E402
+from fmu.simulation import Simulation, SimulationFailed  # noqa: E402
+
+SMALL = {"panels": 10, "steps_per_period": 20}
+OUTPUTS = ["thrust", "lateral_force", "drag", "U", "V", "x", "y", "St", "Re", "Sw"]
+RECORDED = ["thrust", "lateral_force", "drag", "U", "V", "x", "y"]
+
+
+@pytest.fixture(scope="session")
+def fmu_path(tmp_path_factory):
+    return build_fmu(tmp_path_factory.mktemp("fmu") / "Swimmer.fmu")
+
+
+class Slave:
+    """A manual FMU2Slave step loop with the FMU's log collected in ``messages``."""
+
+    def __init__(self, path, values=None, start_time=0.0):
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.dir = extract(str(path))
+        self.messages: list[tuple[int, str]] = []
+
+        def log(env, instance, status, category, message):
+            self.messages.append((status, message.decode()))
+
+        self._callbacks = fmi2CallbackFunctions(
+            logger=fmi2CallbackLoggerTYPE(log),
+            allocateMemory=fmi2CallbackAllocateMemoryTYPE(),
+            freeMemory=fmi2CallbackFreeMemoryTYPE(),
+            stepFinished=fmi2StepFinishedTYPE(),
+            componentEnvironment=None,
+        )
+        self.fmu = FMU2Slave(
+            guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier="Swimmer", instanceName="swimmer"
+        )
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        for name, value in {**SMALL, **(values or {})}.items():
+            self.set(name, value)
+        self.t = start_time
+
+    def init(self):
+        self.fmu.exitInitializationMode()
+        return self
+
+    def set(self, name, value):
+        kind = self.types[name]
+        if kind == "Integer":
+            self.fmu.setInteger([self.vr[name]], [value])
+        elif kind == "String":
+            self.fmu.setString([self.vr[name]], [value])
+        else:
+            self.fmu.setReal([self.vr[name]], [value])
+
+    def outputs(self):
+        return dict(zip(OUTPUTS, self.fmu.getReal([self.vr[n] for n in OUTPUTS]), strict=True))
+
+    def step(self, h):
+        """fmi2DoStep's status (0 ok, 2 discard); the time moves on only for a completed step."""
+        try:
+            self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        except FMICallException as exc:
+            return exc.status
+        self.t += h
+        return 0
+
+    def close(self):
+        self.fmu.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def small_spec(**gait):
+    return Spec.model_validate({"gait": gait, "numerics": SMALL})
+
+
+def test_model_description_validates_and_comes_from_the_schema(fmu_path):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmu_path)) == []
+    md = read_model_description(str(fmu_path))
+    assert md.modelName == "Swimmer"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    assert md.defaultExperiment is not None
+    var = {v.name: v for v in md.modelVariables}
+    assert {n for n, v in var.items() if v.causality == "input"} == {"amplitude", "frequency", "cp", "alpha"}
+    assert {n for n, v in var.items() if v.causality == "output"} == set(OUTPUTS)
+    assert {n for n, v in var.items() if v.causality == "parameter"} == {
+        "length", "mass", "density", "viscosity", "epsilon", "wavelength", "panels",
+        "steps_per_period", "motion", "towed_speed",
+    }  # fmt: skip
+    from fmu.schema import Body, Fluid, WaveGait
+
+    assert var["amplitude"].unit == "m" and float(var["amplitude"].start) == WaveGait().amplitude
+    assert var["viscosity"].unit == "m2/s" and var["viscosity"].description == (
+        Fluid.model_fields["viscosity"].description
+    )
+    assert var["mass"].unit == "kg/m" and float(var["mass"].start) == Body().mass
+    assert var["thrust"].unit == "N/m" and var["U"].unit == "m/s" and var["St"].unit == "1"
+    root = ET.fromstring(zipfile.ZipFile(fmu_path).read("modelDescription.xml"))
+    tags = [child.tag for child in root]
+    assert tags.index("UnitDefinitions") == tags.index("CoSimulation") + 1
+
+
+def test_simulate_fmu_with_a_frequency_step_runs_to_the_stop_time(fmu_path):
+    signal = np.array(
+        [(0.0, 1.0), (1.0, 1.0), (1.0, 1.5), (2.0, 1.5)], dtype=[("time", float), ("frequency", float)]
+    )
+    result = simulate_fmu(
+        str(fmu_path),
+        stop_time=2.0,
+        output_interval=0.125,  # the communication step (step_size is not used for co-simulation)
+        input=signal,
+        start_values=SMALL,
+        output=["x", "U", "frequency", "St"],
+    )
+    assert result["time"][-1] == pytest.approx(2.0, abs=1e-12)  # a discarded step truncates the result
+    assert np.all(result["frequency"][result["time"] > 1.0] == 1.5)
+    assert np.all(np.isfinite(result["x"])) and result["x"][-1] > 0.0
+
+
+def test_step_loop_matches_the_python_simulation(fmu_path):
+    schedule = [(0.03, {}), (0.11, {}), (0.2, {"frequency": 1.3}), (0.07, {"amplitude": 0.15, "cp": 0.02})]
+    slave = Slave(fmu_path).init()
+    sim = Simulation(small_spec())
+    try:
+        for i in range(24):
+            h, changes = schedule[i % 4] if i < 4 else (schedule[i % 4][0], {})
+            for name, value in changes.items():
+                slave.set(name, value)
+            if changes:
+                sim.set_inputs(**changes)
+            assert slave.step(h) == 0
+            sim.advance(h)
+            out = slave.outputs()
+            for name in RECORDED:
+                assert out[name] == pytest.approx(sim.record(name)[-1], rel=1e-12, abs=1e-12), name
+            U, f, A = sim.velocity[0], sim.inputs.frequency, sim.amplitude_at(sim.t)[0]
+            assert out["St"] == pytest.approx(f * A / abs(U), rel=1e-12)
+            assert out["Re"] == pytest.approx(abs(U) * 1.0 / 1e-6, rel=1e-12)
+            assert out["Sw"] == pytest.approx(2 * np.pi * f * A * 1.0 / 1e-6, rel=1e-12)
+    finally:
+        slave.close()
+
+
+@pytest.mark.parametrize("serialize", [False, True], ids=["get-set", "serialize"])
+def test_restored_state_replays_identically(fmu_path, serialize):
+    slave = Slave(fmu_path).init()
+    try:
+        for _ in range(6):
+            slave.step(0.1)
+        t1 = slave.t
+        state = slave.fmu.getFMUstate()
+        if serialize:
+            blob = slave.fmu.serializeFMUstate(state)
+            slave.fmu.freeFMUstate(state)
+        first = []
+        for k in range(8):
+            slave.set("frequency", 1.0 + 0.05 * k)
+            slave.step(0.1)
+            first.append(slave.outputs())
+        if serialize:
+            state = slave.fmu.deSerializeFMUstate(blob)
+        slave.fmu.setFMUstate(state)
+        slave.t = t1
+        slave.set("frequency", 1.0)
+        assert slave.outputs()["x"] != first[-1]["x"]
+        for k in range(8):
+            slave.set("frequency", 1.0 + 0.05 * k)
+            assert slave.step(0.1) == 0
+            assert slave.outputs() == first[k]
+        slave.fmu.freeFMUstate(state)
+    finally:
+        slave.close()
+
+
+def test_mean_speed_does_not_depend_on_the_communication_step(fmu_path):
+    T = 1.0
+    speeds = {}
+    for n_per_T in (7, 4, 0.5):
+        slave = Slave(fmu_path).init()
+        try:
+            h, x18 = T / n_per_T, None
+            for k in range(round(20 * n_per_T)):
+                assert slave.step(h) == 0
+                if k + 1 == round(18 * n_per_T):
+                    x18 = slave.outputs()["x"]
+            assert slave.t == pytest.approx(20 * T)
+            speeds[n_per_T] = (slave.outputs()["x"] - x18) / (2 * T)
+        finally:
+            slave.close()
+    ref = speeds[4]
+    assert ref > 0.1
+    for n, U in speeds.items():
+        assert U == pytest.approx(ref, rel=0.005), (n, speeds)
+
+
+def test_invalid_parameter_is_refused_at_initialisation_with_its_name(fmu_path):
+    slave = Slave(fmu_path, {"panels": 3})
+    try:
+        slave.init()
+        errors = [m for status, m in slave.messages if status == 3]  # fmi2Error
+        assert any("invalid parameter" in m and "panels" in m and "numerics." not in m for m in errors)
+        assert slave.step(0.1) == 2  # no step is ever taken with refused parameters
+        assert "panels" in slave.messages[-1][1]
+    finally:
+        slave.close()
+
+
+def test_invalid_motion_mode_is_refused(fmu_path):
+    slave = Slave(fmu_path, {"motion": "dragged"})
+    try:
+        slave.init()
+        assert slave.step(0.1) == 2
+        assert any("motion" in m and "towed" in m for _, m in slave.messages)
+    finally:
+        slave.close()
+
+
+def test_towed_mode_keeps_the_towed_speed(fmu_path):
+    slave = Slave(fmu_path, {"motion": "towed", "towed_speed": 0.7}).init()
+    try:
+        for _ in range(4):
+            assert slave.step(0.25) == 0
+        out = slave.outputs()
+        assert out["U"] == 0.7 and out["x"] == pytest.approx(0.7, rel=1e-12)
+    finally:
+        slave.close()
+
+
+def test_invalid_input_discards_the_step_with_a_reason(fmu_path):
+    slave = Slave(fmu_path).init()
+    try:
+        assert slave.step(0.1) == 0
+        slave.set("amplitude", 0.9)  # A* = 0.9 > 0.5
+        x = slave.outputs()["x"]
+        assert slave.step(0.1) == 2  # discard
+        assert slave.outputs()["x"] == x
+        assert any("input rejected" in m and "amplitude" in m for _, m in slave.messages)
+    finally:
+        slave.close()
+
+
+def test_numerical_failure_discards_the_step_with_a_reason(fmu_path, monkeypatch):
+    def fail(self, dt=None):
+        self.status, self.failure = "failed", "non-finite flow solution (injected)"
+        raise SimulationFailed(self.failure)
+
+    slave = Slave(fmu_path).init()
+    try:
+        assert slave.step(0.1) == 0
+        monkeypatch.setattr(simulation_module.Simulation, "step", fail)
+        assert slave.step(0.1) == 2
+        assert any("injected" in m for _, m in slave.messages)
+    finally:
+        slave.close()
+
+
+LIBCOSIM_SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_step_size(step_size=250_000_000)  # ns
+    idx = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=sys.argv[1], instance_name="swimmer"))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    ref = {}
+    for v in ex.slave_variables(slave_index=idx):
+        ref[v.name.decode() if isinstance(v.name, bytes) else v.name] = v.reference
+    ex.integer_initial_value(slave_index=idx, variable_reference=ref["panels"], value=10)
+    ex.integer_initial_value(slave_index=idx, variable_reference=ref["steps_per_period"], value=20)
+    ok = ex.simulate_until(target_time=2_000_000_000)
+    x, U = obs.last_real_values(slave_index=idx, variable_references=[ref["x"], ref["U"]])
+    print(json.dumps({"ok": ok, "time": ex.status().current_time, "x": x, "U": U}))
+    """
+)
+
+
+def test_runs_in_libcosim(fmu_path, tmp_path):
+    pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
+    script = tmp_path / "cosim.py"
+    script.write_text(LIBCOSIM_SCRIPT)
+    # A separate process: libcosim loads the FMU's binary, which embeds this interpreter.
+    done = subprocess.run(
+        [sys.executable, str(script), str(fmu_path)], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["ok"] and result["time"] == 2_000_000_000
+    sim = Simulation(small_spec())
+    sim.advance(2.0)
+    assert result["x"] == pytest.approx(sim.position[0], rel=1e-9)
+    assert result["U"] == pytest.approx(sim.velocity[0], rel=1e-9)
+
+
+def test_speed_controller_reaches_and_holds_the_target(fmu_path, tmp_path):
+    from clients.examples.speed_controller import plot, run
+
+    target = 0.8
+    result = run(fmu_path, target=target, stop_time=12.0)
+    late = result["t"] >= 8.0
+    assert np.all(np.abs(result["mean_U"][late] - target) <= 0.02 * target)
+    assert result["frequency"][-1] > 1.0  # the controller had to beat faster than f0
+    plot(result, target, tmp_path / "speed.png")
+    assert (tmp_path / "speed.png").stat().st_size > 0
+
+
+def test_cli_fmu_build(tmp_path):
+    from clients.cli import main
+
+    out = tmp_path / "out" / "Swimmer.fmu"
+    assert main(["fmu", "build", "-o", str(out)]) == 0
+    assert zipfile.is_zipfile(out)
+    assert main(["fmu", "build", "-o", str(tmp_path / "Swimmer.zip")]) == 2
