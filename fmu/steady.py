@@ -139,6 +139,15 @@ class _Phase:
     window = 1  # periods averaged for the result
 
 
+def _progress(k: int, max_periods: int, residual: float, tolerance: float) -> float:
+    """A progress estimate in [0, 1): the larger of the share of max_periods used and how far the
+    residual has come down towards the tolerance (on a log scale, from 1)."""
+    by_residual = 0.0
+    if 0.0 < residual < 1.0:
+        by_residual = min(math.log(residual) / math.log(tolerance), 1.0) if tolerance < 1.0 else 0.0
+    return min(max(k / max_periods, 0.99 * by_residual), 0.99)
+
+
 def run(
     spec: Spec,
     progress: Progress | None = None,
@@ -148,7 +157,8 @@ def run(
 ) -> dict:
     """Run ``spec`` to steady state; return the result document (JSON-ready).
 
-    progress: called after each period with (fraction of max_periods done, message).
+    progress: called after each period with (an estimate of the fraction done, monotone, and a
+        message); the fraction follows the residual's approach to the tolerance.
     accelerate: lowered-mass first phase for free swimmers (see module docstring).
     initial_speed: forward speed at t = 0 (m/s; default 0, or the towed speed).
     keep_simulation: also return the Simulation (under the key "simulation", not JSON) for plots.
@@ -167,6 +177,7 @@ def run(
     phase = _Phase(FAST_TOLERANCE * tol if phases[0] == "fast" else tol)
     failure = None
     k = 0
+    done = 0.0
     try:
         while k < spec.numerics.max_periods:
             for _ in range(n):
@@ -175,8 +186,9 @@ def run(
             phase.add(q[1 + k * n : 1 + (k + 1) * n])
             k += 1
             if progress is not None:
+                done = max(done, _progress(k, spec.numerics.max_periods, phase.residual, phase.tolerance))
                 label = "fast start, " if phases[0] == "fast" else ""
-                progress(k / spec.numerics.max_periods, f"{label}period {k}: residual {phase.residual:.1e}")
+                progress(done, f"{label}period {k}: residual {phase.residual:.1e}")
             stop, noise = phase.stationary() if not phase.steady else (False, None)
             if stop and phases[0] == "fast":
                 phase.calm = STEADY_PERIODS  # as steady as it gets: go on with the true inertia

@@ -293,7 +293,12 @@ def fit_cases(cases: list[dict]) -> dict:
             fit["notes"].append(f"{name}: not fitted ({exc})")
             return None
 
-    p = attempt("p", lambda: an.fit_p(c["A_star"][vd], c["St"][vd]))
+    # Without drag St does not depend on Sw, so the vortex-drag cases at one A* repeat one value:
+    # fit p on the mean per A* (n = distinct amplitudes), not on the copies.
+    groups = an.group_by([(round(float(a), 9),) for a in c["A_star"][vd]], c["A_star"][vd], c["St"][vd])
+    a_vd = np.array([g[0].mean() for g in groups.values()])
+    st_vd = np.array([g[1].mean() for g in groups.values()])
+    p = attempt("p", lambda: an.fit_p(a_vd, st_vd))
     if p and p["n"] >= 1:
         fit["p"] = p
         k = attempt("k0/k1/k2", lambda: an.fit_pressure(c["A_star"][pd], c["St"][pd], c["cp"][pd], p))

@@ -184,3 +184,34 @@ def test_a_killed_sweep_resumes_from_its_cache(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     prov = json.loads((out / "results.json").read_text())["provenance"]
     assert prov["cached"] == done_before and prov["computed"] == 6 - done_before
+
+
+def test_p_is_fitted_on_distinct_amplitudes():
+    """Vortex-drag cases at several Sw repeat one St per A*: p counts the amplitudes, not copies."""
+
+    def case(a, sw, st):
+        return {
+            "converged": True,
+            "St": st,
+            "A_star": a,
+            "Re": 1e5,
+            "Sw": sw,
+            "study": "vortex-drag",
+            "spec": {"drag": {"cp": 0.0, "alpha": 0.0}},
+        }
+
+    cases = [
+        case(a, sw, 0.85 * a * (1 + 0.01 * i)) for i, a in enumerate((0.02, 0.05, 0.08)) for sw in (1e2, 1e5)
+    ]
+    p = sweep.fit_cases(cases)["p"]
+    assert p["n"] == 3
+    assert p["value"] == pytest.approx(0.85, rel=0.03)
+
+
+def test_progress_estimate_follows_the_residual():
+    from fmu.steady import _progress
+
+    assert _progress(1, 500, float("inf"), 1e-3) == pytest.approx(1 / 500)
+    assert _progress(3, 500, 1e-1, 1e-3) == pytest.approx(0.99 / 3)
+    assert _progress(9, 500, 1e-3, 1e-3) == pytest.approx(0.99)
+    assert _progress(500, 500, 0.5, 1e-3) == 0.99
