@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint bench reproduce fmu clean
+.PHONY: install test lint bench reproduce fmu serve clean
 
 $(STAMP): pyproject.toml requirements/constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,9 @@ reproduce: $(STAMP)
 
 fmu: $(STAMP)
 	$(BIN)/flexswim fmu build -o build/Swimmer.fmu
+
+serve: $(STAMP)
+	$(BIN)/flexswim serve
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -244,6 +244,24 @@ def cmd_fmu_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    try:
+        import uvicorn
+
+        from service.app import create_app
+        from service.settings import Settings
+    except ImportError as exc:  # fastapi, uvicorn and distributed are an optional dependency
+        raise UsageError(f"serving needs the 'service' extra (pip install flexswim[service]): {exc}") from exc
+    given = {k: getattr(args, k) for k in ("host", "port", "db", "workers", "scheduler")}
+    try:
+        settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    except ValidationError as exc:
+        raise UsageError("; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())) from exc
+    # One process only: the embedded cluster and the job store belong to it (no --workers, no --reload).
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexswim", description="Self-propelled flexible swimmer (2D panel method).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -280,6 +298,16 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--json", action="store_true", help="print the fit as one JSON document")
     f.add_argument("--write", action="store_true", help="store the new fit back into the file")
     f.set_defaults(func=cmd_fit)
+
+    v = sub.add_parser("serve", help="run the REST service (one process; settings also from FLEXSWIM_*)")
+    v.add_argument("--host", help="address to bind (default 127.0.0.1; others need API keys)")
+    v.add_argument("--port", type=int, help="port (default 8000)")
+    v.add_argument("--db", type=Path, metavar="PATH", help="job store (default flexswim-jobs.sqlite3)")
+    v.add_argument("--workers", type=int, help="embedded cluster size (default: the number of cores)")
+    v.add_argument(
+        "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: embedded cluster)"
+    )
+    v.set_defaults(func=cmd_serve)
 
     m = sub.add_parser("fmu", help="the FMI 2.0 co-simulation FMU of the swimmer")
     msub = m.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)

@@ -1,0 +1,55 @@
+"""Service settings, from the environment (prefix FLEXSWIM_) with safe local defaults."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+
+def is_loopback(host: str) -> bool:
+    """True for 'localhost' and loopback addresses (127.0.0.0/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class Settings(BaseSettings):
+    """Where the service listens, where it keeps its jobs and where it runs them."""
+
+    model_config = SettingsConfigDict(env_prefix="FLEXSWIM_")
+
+    host: str = Field("127.0.0.1", description="address to bind (loopback unless api_keys are set)")
+    port: int = Field(8000, ge=0, le=65535)
+    db: Path = Field(Path("flexswim-jobs.sqlite3"), description="SQLite job store (the source of truth)")
+    workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1, description="embedded workers")
+    scheduler: str | None = Field(None, description="Dask scheduler address; None: embedded LocalCluster")
+    max_queued: int = Field(1000, ge=1, description="queued + running jobs before 503")
+    max_body_bytes: int = Field(1_000_000, ge=1, description="request bodies above this get 413")
+    max_attempts: int = Field(3, ge=1, description="runs of one job (restarts included) before it fails")
+    # Comma-separated in the environment (FLEXSWIM_API_KEYS=k1,k2); empty: no authentication.
+    api_keys: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    allow_public: bool = Field(False, description="allow a non-loopback host without api_keys")
+
+    @field_validator("api_keys", mode="before")
+    @classmethod
+    def _split_keys(cls, v: object) -> object:
+        if isinstance(v, str):
+            return [k.strip() for k in v.split(",") if k.strip()]
+        return v
+
+    @model_validator(mode="after")
+    def _refuse_open_bind(self) -> Settings:
+        if not is_loopback(self.host) and not self.api_keys and not self.allow_public:
+            raise ValueError(
+                f"host {self.host!r} is not a loopback address: set api_keys (FLEXSWIM_API_KEYS) "
+                "or allow_public=True (FLEXSWIM_ALLOW_PUBLIC=1) to serve it without authentication"
+            )
+        return self

@@ -1,0 +1,206 @@
+"""The REST service end to end: a real `flexswim serve` on a free loopback port, one worker, a
+temporary job store; small, coarse numerics so every job takes about a second."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import httpx
+import pytest
+
+FAST = {"panels": 10, "steps_per_period": 20, "max_periods": 20, "tolerance": 1e-2}
+# Steady state cannot be reached at this tolerance: the run goes on until it is cancelled.
+ENDLESS = {"panels": 10, "steps_per_period": 20, "max_periods": 100000, "tolerance": 1e-12}
+PROBLEM = "application/problem+json"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(db, port: int) -> subprocess.Popen:
+    cmd = [
+        sys.executable,
+        "-m",
+        "clients.cli",
+        "serve",
+        "--port",
+        str(port),
+        "--db",
+        str(db),
+        "--workers",
+        "1",
+    ]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+
+
+def _wait_healthy(http: httpx.Client, proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited: {proc.stdout.read().decode()[-2000:]}")
+        try:
+            if http.get("/healthz").status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.1)
+    raise TimeoutError("no /healthz 200")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    db = tmp_path_factory.mktemp("service") / "jobs.sqlite3"
+    port = _free_port()
+    proc = _start(db, port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
+            _wait_healthy(http, proc)
+            yield http
+    finally:
+        _stop(proc)
+
+
+def _wait(
+    http: httpx.Client, job_id: str, statuses=("succeeded", "failed", "cancelled"), timeout=30.0
+) -> dict:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        job = http.get(f"/v1/jobs/{job_id}").json()
+        if job["status"] in statuses:
+            return job
+        time.sleep(0.1)
+    raise TimeoutError(f"job {job_id} still {job['status']}")
+
+
+def test_simulation_job_succeeds_with_result_fields(server):
+    r = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}})
+    assert r.status_code == 202
+    job = r.json()
+    assert r.headers["location"] == f"/v1/jobs/{job['id']}"
+    assert job["status"] in ("queued", "running") and job["deduplicated"] is False
+    job = _wait(server, job["id"])
+    assert job["status"] == "succeeded", job["error"]
+    assert job["progress"] == 1.0 and job["started_at"] and job["finished_at"]
+    res = job["result"]
+    for name in ("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods", "converged", "residual"):
+        assert name in res
+    assert res["converged"] and 0.05 < res["St"] < 0.5
+    assert res["spec"]["numerics"]["panels"] == 10 and res["version"]
+
+
+def test_same_body_answers_the_same_job(server):
+    body = {"kind": "simulation", "spec": {"gait": {"amplitude": 0.15}, "numerics": FAST}}
+    first = server.post("/v1/jobs", json=body).json()
+    # The same spec with some defaults spelt out is the same job.
+    body["spec"]["fluid"] = {"density": 1000.0}
+    again = server.post("/v1/jobs", json=body)
+    assert again.status_code == 202
+    assert again.json()["id"] == first["id"] and again.json()["deduplicated"] is True
+    listed = server.get("/v1/jobs", params={"limit": 500}).json()
+    assert sum(j["id"] == first["id"] for j in listed["items"]) == 1
+
+
+def test_sweep_of_cases_returns_cases_and_fit(server):
+    cases = [{"gait": {"amplitude": a}, "numerics": FAST | {"max_periods": 30}} for a in (0.07, 0.09)]
+    job = server.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
+    job = _wait(server, job["id"], timeout=45)
+    assert job["status"] == "succeeded", job["error"]
+    res = job["result"]
+    assert [c["A_star"] for c in res["cases"]] == pytest.approx([0.07, 0.09], rel=0.05)
+    assert all(c["study"] == "vortex-drag" and c["converged"] for c in res["cases"])
+    assert res["fit"]["n_cases"] == 2 and res["fit"]["p"]["n"] == 2
+
+
+def test_invalid_spec_is_422_naming_the_field(server):
+    r = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": {"panels": 2}}})
+    assert r.status_code == 422 and r.headers["content-type"].startswith(PROBLEM)
+    doc = r.json()
+    assert doc["status"] == 422 and "numerics.panels" in doc["detail"]
+    assert doc["errors"][0]["field"] == "spec.numerics.panels"
+    r = server.post("/v1/jobs", json={"kind": "sweep", "cases": [{}, {"gait": {"amplitude": -1}}]})
+    assert r.status_code == 422 and "cases.1" in r.json()["detail"] and "gait.amplitude" in r.json()["detail"]
+    r = server.post("/v1/jobs", json={"kind": "sweep", "preset": "nope"})
+    assert r.status_code == 422 and "preset" in r.json()["detail"]
+    r = server.post("/v1/jobs", content=b"{not json", headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.headers["content-type"].startswith(PROBLEM)
+
+
+def test_unknown_job_is_404_problem(server):
+    for r in (
+        server.get("/v1/jobs/nope"),
+        server.post("/v1/jobs/nope/cancel"),
+        server.delete("/v1/jobs/nope"),
+    ):
+        assert r.status_code == 404 and r.headers["content-type"].startswith(PROBLEM)
+
+
+def test_body_over_the_limit_is_413(server):
+    r = server.post("/v1/jobs", content=b"x" * 1_100_000, headers={"content-type": "application/json"})
+    assert r.status_code == 413 and r.headers["content-type"].startswith(PROBLEM)
+
+
+def test_cancel_running_job_frees_the_worker(server):
+    job = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": ENDLESS}}).json()
+    _wait(server, job["id"], statuses=("running",))
+    assert server.delete(f"/v1/jobs/{job['id']}").status_code == 409  # not finished yet
+    t0 = time.monotonic()
+    r = server.post(f"/v1/jobs/{job['id']}/cancel")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert server.post(f"/v1/jobs/{job['id']}/cancel").status_code == 409
+    # One worker: the next job can only run once the cancelled one has stopped.
+    nxt = server.post(
+        "/v1/jobs", json={"kind": "simulation", "spec": {"body": {"mass": 50.0}, "numerics": FAST}}
+    )
+    done = _wait(server, nxt.json()["id"], timeout=20)
+    assert done["status"] == "succeeded" and time.monotonic() - t0 < 10
+    assert server.delete(f"/v1/jobs/{job['id']}").status_code == 204
+    assert server.get(f"/v1/jobs/{job['id']}").status_code == 404
+
+
+def test_list_filters_and_presets(server):
+    page = server.get("/v1/jobs", params={"status": "succeeded", "limit": 1}).json()
+    assert page["limit"] == 1 and len(page["items"]) <= 1
+    assert all(j["status"] == "succeeded" for j in page["items"])
+    assert server.get("/v1/jobs", params={"status": "bogus"}).status_code == 422
+    names = [p["name"] for p in server.get("/v1/presets").json()]
+    assert names == ["vortex-drag", "pressure-drag", "skin-friction", "paper"]
+
+
+def test_restart_resubmits_unfinished_jobs(tmp_path):
+    from service.store import JobStore
+
+    spec = {"numerics": FAST}
+    from service.app import normalise_body
+    from service.runner import job_key
+
+    body = normalise_body({"kind": "simulation", "spec": spec})
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    left, _ = store.create("simulation", body, job_key(body))
+    store.mark_running(left["id"])  # as if the service had died while it ran
+    store.close()
+    port = _free_port()
+    proc = _start(tmp_path / "jobs.sqlite3", port)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
+            _wait_healthy(http, proc)
+            job = _wait(http, left["id"])
+            assert job["status"] == "succeeded" and job["result"]["converged"]
+    finally:
+        _stop(proc)
