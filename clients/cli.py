@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -170,7 +171,7 @@ def _print_table(result: dict) -> None:
     from fmu.steady import RESULT_FIELDS, TOWED_FIELDS
 
     for k in (*RESULT_FIELDS, *TOWED_FIELDS, "failure"):
-        if k in result and k != "spec":
+        if k in result and k != "spec" and not (k == "failure" and result[k] is None):
             v = result[k]
             print(f"{k:28s} {v:.6g}" if isinstance(v, float) else f"{k:28s} {v}")
 
@@ -262,6 +263,171 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- talking to a running service --------------------------------------------------------------------
+DEFAULT_URL = "http://127.0.0.1:8000"
+
+
+class ServiceUnreachable(Exception):
+    """The service could not be reached or failed itself: one line, exit code 1."""
+
+
+def _client(args: argparse.Namespace):
+    try:
+        from clients.client import Client
+    except ImportError as exc:  # httpx is part of the 'service' extra
+        raise UsageError(f"talking to a service needs httpx (pip install flexswim[service]): {exc}") from exc
+    return Client(args.url, api_key=args.api_key)
+
+
+def _service(args: argparse.Namespace, call):
+    """call(client) with the service's errors turned into the CLI's: a 4xx is bad input (exit 2),
+    an unreachable service or a 5xx is exit 1."""
+    import httpx
+
+    from clients.client import ServiceError
+
+    try:
+        with _client(args) as client:
+            return call(client)
+    except ServiceError as exc:
+        if 400 <= exc.status < 500:
+            raise UsageError(f"service: {exc.status} {exc.detail}") from exc
+        raise ServiceUnreachable(f"service at {args.url} failed: {exc.status} {exc.detail}") from exc
+    except httpx.TransportError as exc:
+        reason = str(exc) or type(exc).__name__
+        raise ServiceUnreachable(f"cannot reach the service at {args.url} ({reason})") from exc
+
+
+def _spec_given(args: argparse.Namespace) -> list[str]:
+    opts = ["--spec", "--gait", "--towed-speed", *spec_options()]
+    return [o for o in opts if getattr(args, o[2:].replace("-", "_"), None) is not None]
+
+
+def _sweep_body(source: str, quick: bool) -> dict:
+    from fmu import sweep
+
+    if source in sweep.PRESETS:
+        return {"kind": "sweep", "preset": source, "quick": quick}
+    path = Path(source)
+    if not path.is_file():
+        raise UsageError(f"--sweep {source!r} is neither a preset ({', '.join(sweep.PRESETS)}) nor a file")
+    if quick:
+        raise UsageError("--quick applies to a preset only")
+    try:
+        cases = sweep.load_sweep_file(path)
+    except (OSError, json.JSONDecodeError, ValueError) as exc:
+        if isinstance(exc, ValidationError):
+            raise
+        raise UsageError(f"{path}: {exc}") from exc
+    return {"kind": "sweep", "cases": [spec.model_dump(mode="json") for _study, spec in cases]}
+
+
+def _dump(doc: Any) -> None:
+    sys.stdout.write(json.dumps(doc, allow_nan=False) + "\n")
+
+
+def _job_line(job) -> str:
+    return f"{job.id}  {job.kind:10s} {job.status:9s} {100 * job.progress:5.1f}%  {job.created_at or ''}"
+
+
+def cmd_submit(args: argparse.Namespace) -> int:
+    if args.sweep is not None:
+        given = _spec_given(args)
+        if given:
+            raise UsageError(f"{given[0]} does not apply to --sweep (put the specs in the sweep file)")
+        body = _sweep_body(args.sweep, args.quick)
+    else:
+        if args.quick:
+            raise UsageError("--quick applies to --sweep PRESET only")
+        body = {"kind": "simulation", "spec": spec_from_args(args).model_dump(mode="json")}
+
+    def run(client):
+        job = client.submit(body)
+        print(
+            f"flexswim: job {job.id} {job.status}{' (deduplicated)' if job.deduplicated else ''}",
+            file=sys.stderr,
+        )
+        if not args.wait:
+            return job
+        bar = ProgressBar(delay=0.0)
+        try:
+            return client.wait(job.id, progress=lambda f, status: bar(f, status))
+        finally:
+            bar.close()
+
+    job = _service(args, run)
+    if not args.wait:
+        if args.json:
+            _dump(job.to_dict())
+        else:
+            print(_job_line(job))
+        return 0
+    if job.status != "succeeded":
+        if args.json:
+            _dump(job.to_dict())
+        print(f"flexswim: job {job.id} {job.status}: {job.error or 'no result'}", file=sys.stderr)
+        return 1
+    result = job.result or {}
+    if args.json:
+        _dump(result)
+    elif job.kind == "sweep":
+        from fmu import sweep
+
+        print(sweep.fit_table(result["fit"]))
+    else:
+        _print_table(result)
+    return 0 if job.kind == "sweep" or result.get("converged") else 1
+
+
+def cmd_jobs(args: argparse.Namespace) -> int:
+    if args.cancel and args.delete:
+        raise UsageError("--cancel and --delete: give one of them")
+    if (args.cancel or args.delete) and args.id is None:
+        raise UsageError(f"{'--cancel' if args.cancel else '--delete'} needs a job ID")
+    if args.id is not None and args.status is not None:
+        raise UsageError("--status filters the list: give it without an ID")
+    if args.id is None:
+        jobs = _service(args, lambda c: c.list(status=args.status, limit=args.limit, offset=args.offset))
+        if args.json:
+            _dump([j.to_dict() for j in jobs])
+        else:
+            for j in jobs:
+                print(_job_line(j))
+        return 0
+    if args.delete:
+        _service(args, lambda c: c.delete(args.id))
+        if args.json:
+            _dump({"id": args.id, "deleted": True})
+        else:
+            print(f"flexswim: deleted job {args.id}", file=sys.stderr)
+        return 0
+    job = _service(args, lambda c: c.cancel(args.id) if args.cancel else c.get(args.id))
+    if args.json:
+        _dump(job.to_dict())
+    else:
+        print(_job_line(job))
+        if job.error:
+            print(f"error: {job.error}")
+        if job.result and job.kind == "simulation":
+            _print_table(job.result)
+    return 0
+
+
+def _add_service_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--url",
+        default=os.environ.get("FLEXSWIM_URL", DEFAULT_URL),
+        help=f"the service (default $FLEXSWIM_URL or {DEFAULT_URL})",
+    )
+    p.add_argument(
+        "--api-key",
+        default=os.environ.get("FLEXSWIM_API_KEY"),
+        metavar="KEY",
+        help="API key (default $FLEXSWIM_API_KEY)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexswim", description="Self-propelled flexible swimmer (2D panel method).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -309,6 +475,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     v.set_defaults(func=cmd_serve)
 
+    u = sub.add_parser("submit", help="submit a simulation or a sweep to a running service")
+    add_spec_options(u)
+    u.add_argument("--sweep", metavar="PRESET|FILE.json", help="submit a sweep (a preset or a sweep file)")
+    u.add_argument("--quick", action="store_true", help="with --sweep PRESET: the reduced grid")
+    u.add_argument("--wait", action="store_true", help="wait for the result (progress bar on stderr)")
+    _add_service_options(u)
+    u.set_defaults(func=cmd_submit)
+
+    j = sub.add_parser("jobs", help="list, show, cancel or delete the jobs of a running service")
+    j.add_argument("id", nargs="?", metavar="ID", help="one job (default: list them)")
+    j.add_argument("--status", choices=["queued", "running", "succeeded", "failed", "cancelled"])
+    j.add_argument("--limit", type=int, default=50, help="list at most this many (default 50)")
+    j.add_argument("--offset", type=int, default=0, help="skip this many (default 0)")
+    j.add_argument("--cancel", action="store_true", help="cancel job ID")
+    j.add_argument("--delete", action="store_true", help="delete job ID (finished jobs only)")
+    _add_service_options(j)
+    j.set_defaults(func=cmd_jobs)
+
     m = sub.add_parser("fmu", help="the FMI 2.0 co-simulation FMU of the swimmer")
     msub = m.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
     b = msub.add_parser("build", help="write the FMU (model name Swimmer)")
@@ -329,6 +513,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValidationError as exc:
         print(f"flexswim: invalid spec: {format_validation_error(exc)}", file=sys.stderr)
         return 2
+    except ServiceUnreachable as exc:
+        print(f"flexswim: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("flexswim: interrupted", file=sys.stderr)
         return 130

@@ -16,7 +16,7 @@ from typing import Any
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -27,12 +27,15 @@ from fmu.sweep import PRESETS, preset_cases
 
 from .runner import Runner, job_key
 from .settings import Settings
-from .store import STATUSES, JobStore
+from .store import FINISHED, STATUSES, JobStore
 
 PROBLEM = "application/problem+json"
 KINDS = ("simulation", "sweep")
 # How long a client should wait before retrying when the queue is full [s].
 RETRY_AFTER = 10
+# How often the events stream looks at the store [s], and how often it sends a keep-alive comment.
+EVENTS_POLL = 0.2
+EVENTS_KEEPALIVE = 15.0
 
 
 class Problem(Exception):
@@ -311,5 +314,53 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if not request.app.state.store.delete(job_id, who):
             raise Problem(409, f"job {job_id} is {job['status']}: cancel it first, or wait until it finishes")
         return Response(status_code=204)
+
+    @app.get(
+        "/v1/jobs/{job_id}/events",
+        response_class=StreamingResponse,
+        responses={200: {"content": {"text/event-stream": {}}, "description": "server-sent events"}},
+    )
+    async def job_events(request: Request, job_id: str, who: str = Depends(owner)) -> StreamingResponse:
+        """Server-sent events: `status` when the status changes, `progress` when the progress does;
+        data {"id", "status", "progress"}. The stream ends after a terminal status has been sent."""
+        store = request.app.state.store
+        job = await run_in_threadpool(job_or_404, request, job_id, who)
+
+        def frame(event: str, job: dict) -> str:
+            data = {"id": job["id"], "status": job["status"], "progress": job["progress"]}
+            return f"event: {event}\ndata: {json.dumps(data)}\n\n"
+
+        async def stream():
+            nonlocal job
+            last_status, last_progress = job["status"], job["progress"]
+            yield frame("status", job)
+            idle = 0.0
+            while job["status"] not in FINISHED:
+                if await request.is_disconnected():
+                    return
+                await asyncio.sleep(EVENTS_POLL)
+                current = await run_in_threadpool(store.get, job_id, who)
+                if current is None:  # deleted meanwhile (only possible once finished)
+                    return
+                job = current
+                if job["progress"] != last_progress and job["status"] not in FINISHED:
+                    last_progress = job["progress"]
+                    idle = 0.0
+                    yield frame("progress", job)
+                if job["status"] != last_status:
+                    last_status, last_progress = job["status"], job["progress"]
+                    idle = 0.0
+                    yield frame("status", job)
+                else:
+                    idle += EVENTS_POLL
+                    if idle >= EVENTS_KEEPALIVE:
+                        idle = 0.0
+                        yield ": keep-alive\n\n"
+
+        return StreamingResponse(
+            stream(),
+            media_type="text/event-stream",
+            headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+        )
 
     return app

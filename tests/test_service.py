@@ -3,6 +3,7 @@ temporary job store; small, coarse numerics so every job takes about a second.""
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -204,3 +205,25 @@ def test_restart_resubmits_unfinished_jobs(tmp_path):
             assert job["status"] == "succeeded" and job["result"]["converged"]
     finally:
         _stop(proc)
+
+
+def test_events_stream_of_a_cancelled_job(server):
+    import threading
+
+    body = {"kind": "simulation", "spec": {"body": {"mass": 70.0}, "numerics": ENDLESS}}
+    job = server.post("/v1/jobs", json=body).json()
+    _wait(server, job["id"], statuses=("running",))
+    timer = threading.Timer(0.6, lambda: server.post(f"/v1/jobs/{job['id']}/cancel"))
+    timer.start()
+    events = []
+    with server.stream("GET", f"/v1/jobs/{job['id']}/events", timeout=20) as r:
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
+        for line in r.iter_lines():
+            if line.startswith("event: "):
+                events.append([line[7:]])
+            elif line.startswith("data: "):
+                events[-1].append(json.loads(line[6:]))
+    timer.join()
+    assert events[0][0] == "status" and events[0][1]["status"] == "running"
+    assert events[-1][0] == "status" and events[-1][1]["status"] == "cancelled"
+    assert all(e[1]["status"] == "running" for e in events[:-1])

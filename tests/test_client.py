@@ -1,0 +1,146 @@
+"""The Python client, the events stream and `flexswim submit/jobs` against a real `flexswim serve`
+(free loopback port, one worker, temporary job store, coarse numerics: about a second a job)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import httpx
+import pytest
+from test_service import FAST, PROBLEM, _free_port, _start, _stop, _wait_healthy
+
+from clients.cli import main
+from clients.client import AsyncClient, Client, Job, ServiceError
+
+TERMINAL = ("succeeded", "failed", "cancelled")
+
+
+@pytest.fixture(scope="module")
+def url(tmp_path_factory):
+    db = tmp_path_factory.mktemp("client") / "jobs.sqlite3"
+    port = _free_port()
+    proc = _start(db, port)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+        yield base
+    finally:
+        _stop(proc)
+
+
+def _spec(amplitude: float) -> dict:
+    return {"gait": {"amplitude": amplitude}, "numerics": FAST}
+
+
+def test_client_submit_and_wait(url):
+    seen = []
+    with Client(url) as c:
+        job = c.submit_simulation(_spec(0.07))
+        assert isinstance(job, Job) and job.kind == "simulation" and job.status in ("queued", "running")
+        done = c.wait(job.id, timeout=30, progress=lambda f, s: seen.append((f, s)))
+        assert done.status == "succeeded" and done.progress == 1.0, done.error
+        assert 0.05 < done.result["St"] < 0.5 and done.result["converged"]
+        assert seen and seen[-1] == (1.0, "succeeded")
+        assert c.get(job.id).result["St"] == done.result["St"]
+        again = c.submit_simulation(_spec(0.07))
+        assert again.id == job.id and again.deduplicated is True
+        assert job.id in [j.id for j in c.list(status="succeeded", limit=500)]
+        c.delete(job.id)
+        with pytest.raises(ServiceError) as err:
+            c.get(job.id)
+        assert err.value.status == 404
+
+
+def test_async_client_submit_and_wait(url):
+    async def go():
+        async with AsyncClient(url) as c:
+            job = await c.submit_simulation(_spec(0.075))
+            done = await c.wait(job.id, timeout=30)
+            listed = await c.list(limit=500)
+            return done, listed
+
+    done, listed = asyncio.run(go())
+    assert done.status == "succeeded" and 0.05 < done.result["St"] < 0.5, done.error
+    assert done.id in [j.id for j in listed]
+
+
+def test_events_stream_ends_with_a_terminal_status(url):
+    with Client(url) as c:
+        job = c.submit_simulation(_spec(0.085))
+        events = list(c.events(job.id, timeout=30))
+    assert events and events[0][0] == "status"
+    kind, last = events[-1]
+    assert kind == "status" and last["status"] == "succeeded" and last["progress"] == 1.0
+    assert last["id"] == job.id and set(last) == {"id", "status", "progress"}
+    assert all(e[1]["status"] not in TERMINAL for e in events[:-1])
+    progress = [d["progress"] for _k, d in events]
+    assert progress == sorted(progress)
+    # A finished job answers its status at once and ends; an unknown one is a 404 problem.
+    with httpx.Client(base_url=url, timeout=10) as http:
+        r = http.get(f"/v1/jobs/{job.id}/events")
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
+        assert r.text.startswith("event: status\ndata: ") and '"succeeded"' in r.text
+        r = http.get("/v1/jobs/nope/events")
+        assert r.status_code == 404 and r.headers["content-type"].startswith(PROBLEM)
+
+
+def test_bad_spec_raises_service_error_naming_the_field(url):
+    with Client(url) as c, pytest.raises(ServiceError) as err:
+        c.submit_simulation({"numerics": {"panels": 2}})
+    assert err.value.status == 422 and "numerics.panels" in err.value.detail
+    assert err.value.errors[0]["field"] == "spec.numerics.panels"
+
+
+def test_cli_submit_wait_and_jobs(url, capsys):
+    args = "--amplitude 0.08 --max-periods 20 --panels 10 --steps-per-period 20 --tolerance 0.01"
+    assert main(["submit", *args.split(), "--wait", "--json", "--url", url]) == 0
+    out = capsys.readouterr().out
+    result = json.loads(out)
+    assert out.count("\n") == 1 and 0.05 < result["St"] < 0.5
+    assert result["spec"]["gait"]["amplitude"] == 0.08
+    assert main(["jobs", "--url", url, "--json"]) == 0
+    jobs = json.loads(capsys.readouterr().out)
+    mine = [j for j in jobs if j["status"] == "succeeded" and j["kind"] == "simulation"]
+    assert mine
+    assert main(["jobs", mine[0]["id"], "--url", url, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["result"]["St"] > 0
+
+
+def test_cli_errors(url, capsys):
+    assert main(["submit", "--panels", "2", "--url", url]) == 2  # rejected here, before the service
+    assert main(["submit", "--sweep", "nope", "--url", url]) == 2
+    assert main(["jobs", "nope", "--url", url]) == 2  # 404 from the service
+    err = capsys.readouterr().err
+    assert err.count("\n") == 3 and "404" in err.splitlines()[-1]
+    assert main(["jobs", "--url", f"http://127.0.0.1:{_free_port()}"]) == 1
+    assert "cannot reach the service" in capsys.readouterr().err
+
+
+def test_api_key_is_sent_and_required(tmp_path, monkeypatch):
+    import subprocess
+
+    real_popen = subprocess.Popen
+
+    def popen(cmd, **kw):  # _start clears FLEXSWIM_*: put the key back for this server only
+        kw["env"] = kw["env"] | {"FLEXSWIM_API_KEYS": "k1"}
+        return real_popen(cmd, **kw)
+
+    monkeypatch.setattr(subprocess, "Popen", popen)
+    port = _free_port()
+    proc = _start(tmp_path / "jobs.sqlite3", port)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            assert http.get("/v1/jobs/nope/events").status_code == 401
+        with Client(base) as anon, pytest.raises(ServiceError) as err:
+            anon.list()
+        assert err.value.status == 401
+        with Client(base, api_key="k1") as c:
+            job = c.submit_simulation(_spec(0.09))
+            assert c.wait(job.id, timeout=30).status == "succeeded"
+        assert main(["jobs", "--url", base, "--api-key", "k1", "--json"]) == 0
+    finally:
+        _stop(proc)
