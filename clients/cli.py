@@ -176,6 +176,18 @@ def _print_table(result: dict) -> None:
             print(f"{k:28s} {v:.6g}" if isinstance(v, float) else f"{k:28s} {v}")
 
 
+def _load_sweep_file(path: Path) -> list:
+    """A sweep file's (study, Spec) cases; a bad file is a UsageError, a bad spec a ValidationError."""
+    from fmu import sweep
+
+    try:
+        return sweep.load_sweep_file(path)
+    except ValidationError:
+        raise
+    except (OSError, json.JSONDecodeError, ValueError) as exc:
+        raise UsageError(f"{path}: {exc}") from exc
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from fmu import sweep
 
@@ -186,12 +198,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         path = Path(source)
         if not path.is_file():
             raise UsageError(f"{source!r} is neither a preset ({', '.join(sweep.PRESETS)}) nor a file")
-        try:
-            cases = sweep.load_sweep_file(path)
-        except (OSError, json.JSONDecodeError, ValueError) as exc:
-            if isinstance(exc, ValidationError):
-                raise
-            raise UsageError(f"{path}: {exc}") from exc
+        cases = _load_sweep_file(path)
     out = args.out or Path(f"results/{Path(source).stem}{'-quick' if args.quick else ''}")
     bar = ProgressBar(delay=0.0)
     print(f"flexswim: {len(cases)} cases -> {out}", file=sys.stderr)
@@ -313,12 +320,7 @@ def _sweep_body(source: str, quick: bool) -> dict:
         raise UsageError(f"--sweep {source!r} is neither a preset ({', '.join(sweep.PRESETS)}) nor a file")
     if quick:
         raise UsageError("--quick applies to a preset only")
-    try:
-        cases = sweep.load_sweep_file(path)
-    except (OSError, json.JSONDecodeError, ValueError) as exc:
-        if isinstance(exc, ValidationError):
-            raise
-        raise UsageError(f"{path}: {exc}") from exc
+    cases = _load_sweep_file(path)
     return {"kind": "sweep", "cases": [spec.model_dump(mode="json") for _study, spec in cases]}
 
 
