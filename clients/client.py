@@ -181,6 +181,14 @@ class Client:
     def delete(self, job_id: str) -> None:
         self._request("DELETE", f"/v1/jobs/{job_id}")
 
+    def figures(self, job_id: str) -> list[str]:
+        """Names of the job's figures (empty until it has succeeded)."""
+        return self._request("GET", f"/v1/jobs/{job_id}/figures").json()["names"]
+
+    def figure(self, job_id: str, name: str) -> bytes:
+        """One figure as PNG bytes."""
+        return self._request("GET", f"/v1/jobs/{job_id}/figures/{name}.png").content
+
     def events(self, job_id: str, timeout: float | None = None):
         """(event, {"id", "status", "progress"}) from the job's events stream, until it ends."""
         t = httpx.Timeout(self._http.timeout.connect, read=timeout) if timeout else httpx.Timeout(None)
@@ -274,6 +282,14 @@ class AsyncClient:
 
     async def delete(self, job_id: str) -> None:
         await self._request("DELETE", f"/v1/jobs/{job_id}")
+
+    async def figures(self, job_id: str) -> list[str]:
+        """Names of the job's figures (empty until it has succeeded)."""
+        return (await self._request("GET", f"/v1/jobs/{job_id}/figures")).json()["names"]
+
+    async def figure(self, job_id: str, name: str) -> bytes:
+        """One figure as PNG bytes."""
+        return (await self._request("GET", f"/v1/jobs/{job_id}/figures/{name}.png")).content
 
     async def events(self, job_id: str, timeout: float | None = None):
         """Async iterator of (event, data) from the job's events stream, until it ends."""

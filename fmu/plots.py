@@ -11,10 +11,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def plot_run(result: dict, path: str | Path) -> Path:
+def plot_run(result: dict, path):
     """Speed transient of the reference point (as the paper's Fig. 1b) beside a body/wake snapshot.
 
     ``result`` is a steady-state result with its "simulation" kept (steady.run(keep_simulation=True)).
+    ``path``: a file name, or a binary file object (the PNG is written into it). Returns ``path``.
     """
     sim = result["simulation"]
     rec = sim.records()
@@ -44,7 +45,8 @@ def plot_run(result: dict, path: str | Path) -> Path:
     ax2.set_title(f"body and free wake at t = {sim.t / T:.1f} T ({w.n - w.first_active} free vortices)")
     fig.colorbar(sc, ax=ax2, label="vortex circulation [m$^2$/s]", shrink=0.8)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
+    if not hasattr(path, "write"):
+        path = Path(path)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
     return path

@@ -45,6 +45,10 @@ def _not_bool(x: object) -> object:
 
 Real = Annotated[float, BeforeValidator(_not_bool)]
 
+# A variant that is not its union's default must name its "type": without it an object is read as the
+# default variant. Saying so in the JSON schema keeps the unions' "oneOf" exclusive ({} is one variant).
+_TYPE_REQUIRED = ConfigDict(json_schema_extra={"required": ["type"]})
+
 
 class WaveGait(_Model):
     """Travelling wave y(s,t) = 0.5 A (s/L + eps)/(1 + eps) sin(2 pi s / lambda - theta(t))."""
@@ -79,6 +83,7 @@ class WaveGait(_Model):
 class HeavePitchGait(_Model):
     """Rigid flat plate: h(t) = h0 sin(omega t), pitch(t) = p0 sin(omega t + phase), nose-up positive."""
 
+    model_config = _TYPE_REQUIRED
     type: Literal["heave_pitch"] = "heave_pitch"
     heave: Real = Field(
         0.01,
@@ -188,6 +193,7 @@ class FreeMotion(_Model):
 
 
 class TowedMotion(_Model):
+    model_config = _TYPE_REQUIRED
     type: Literal["towed"] = "towed"
     speed: Real = Field(
         1.0,

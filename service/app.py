@@ -10,24 +10,30 @@ import asyncio
 import hashlib
 import hmac
 import json
+import logging
+import re
+import sqlite3
 from contextlib import asynccontextmanager
 from http import HTTPStatus
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response, StreamingResponse
-from pydantic import ValidationError
+from fastapi.openapi.utils import get_openapi
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from fmu import __version__
-from fmu.schema import Spec, format_validation_error
+from fmu.schema import Numerics, Spec, format_validation_error
 from fmu.sweep import PRESETS, preset_cases
 
 from .runner import Runner, job_key
 from .settings import Settings
 from .store import FINISHED, STATUSES, JobStore
+
+log = logging.getLogger("flexswim.service")
 
 PROBLEM = "application/problem+json"
 KINDS = ("simulation", "sweep")
@@ -36,6 +42,7 @@ RETRY_AFTER = 10
 # How often the events stream looks at the store [s], and how often it sends a keep-alive comment.
 EVENTS_POLL = 0.2
 EVENTS_KEEPALIVE = 15.0
+FIGURE_NAME = re.compile(r"[a-z0-9_]{1,64}")
 
 
 class Problem(Exception):
@@ -69,7 +76,28 @@ def _validate_spec(data: Any, where: str) -> Spec:
         ) from exc
 
 
-def normalise_body(doc: Any) -> dict:
+# The limits a service puts on one case's numerics: (field, settings attribute, environment variable).
+LIMITS = (
+    ("panels", "max_panels", "FLEXSWIM_MAX_PANELS"),
+    ("steps_per_period", "max_steps_per_period", "FLEXSWIM_MAX_STEPS_PER_PERIOD"),
+    ("max_periods", "max_periods", "FLEXSWIM_MAX_PERIODS"),
+)
+
+
+def _check_limits(spec: Spec, where: str, settings: Settings) -> None:
+    for name, attr, env in LIMITS:
+        value, limit = getattr(spec.numerics, name), getattr(settings, attr)
+        if value > limit:
+            field = f"{where}.numerics.{name}"
+            low = next(m.ge for m in Numerics.model_fields[name].metadata if getattr(m, "ge", None) is not None)
+            raise Problem(
+                422,
+                f"{field}: got {value}; this service accepts {low} <= {name} <= {limit} ({env})",
+                errors=[{"field": field, "message": f"over the service's limit of {limit}"}],
+            )
+
+
+def normalise_body(doc: Any, settings: Settings | None = None) -> dict:
     """The validated job body with every default filled: what the job's key is computed from.
 
     {"kind": "simulation", "spec": {...}} -> {"kind", "spec"};
@@ -95,8 +123,11 @@ def normalise_body(doc: Any) -> dict:
             f"{extra[0]}: not a field of a {kind} job (allowed {', '.join(sorted(allowed))})",
             errors=[{"field": k, "message": "extra field not permitted"} for k in extra],
         )
+    settings = settings or Settings()
     if kind == "simulation":
-        return {"kind": kind, "spec": _validate_spec(doc.get("spec"), "spec").model_dump(mode="json")}
+        spec = _validate_spec(doc.get("spec"), "spec")
+        _check_limits(spec, "spec", settings)
+        return {"kind": kind, "spec": spec.model_dump(mode="json")}
     preset, cases = doc.get("preset"), doc.get("cases")
     if (preset is None) == (cases is None):
         raise Problem(
@@ -120,13 +151,87 @@ def normalise_body(doc: Any) -> dict:
             raise Problem(422, "quick: applies to a preset only")
         if not isinstance(cases, list) or not cases:
             raise Problem(422, "cases: expected a non-empty list of specs")
+        if len(cases) > settings.max_cases:
+            raise Problem(
+                422, f"cases: {len(cases)} cases; this service accepts 1 to {settings.max_cases} (FLEXSWIM_MAX_CASES)"
+            )
         specs = [(None, _validate_spec(c, f"cases.{i}")) for i, c in enumerate(cases)]
+    for i, (_, spec) in enumerate(specs):
+        _check_limits(spec, "spec" if preset is not None else f"cases.{i}", settings)
     return {
         "kind": kind,
         "preset": preset,
         "quick": bool(doc.get("quick", False)),
         "cases": [{"study": study, "spec": s.model_dump(mode="json")} for study, s in specs],
     }
+
+
+# The job bodies as models: they give the OpenAPI document its request schema (with the Spec schema,
+# the same models the FMU and the CLI use). normalise_body is what validates a request; it accepts
+# exactly these shapes and adds the checks a JSON schema cannot say (A* and the spine slope relative
+# to the length, the service's limits) with messages that name the field and its range.
+class SimulationJob(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    kind: Literal["simulation"]
+    spec: Spec = Field(default_factory=Spec)
+
+
+class PresetSweepJob(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    kind: Literal["sweep"]
+    preset: Literal[tuple(PRESETS)]  # type: ignore[valid-type]
+    quick: bool = Field(False, description="coarse numerics: for trying things, not for numbers")
+
+
+class CasesSweepJob(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    kind: Literal["sweep"]
+    cases: list[Spec] = Field(min_length=1)
+
+
+JobBody = SimulationJob | PresetSweepJob | CasesSweepJob
+REF = "#/components/schemas/{model}"
+
+
+def _problem_response(description: str) -> dict:
+    return {"description": description, "content": {PROBLEM: {"schema": {"$ref": REF.format(model="Problem")}}}}
+
+
+PROBLEM_SCHEMA = {
+    "type": "object",
+    "required": ["type", "title", "status", "detail"],
+    "properties": {
+        "type": {"type": "string"},
+        "title": {"type": "string"},
+        "status": {"type": "integer"},
+        "detail": {"type": "string"},
+        "errors": {"type": "array", "items": {"type": "object"}},
+    },
+}
+UNAUTHORIZED = {401: _problem_response("missing or unknown API key (only when API keys are configured)")}
+NOT_FOUND = {404: _problem_response("no such job (or not the caller's)")}
+INVALID = {422: _problem_response("invalid input; `errors` names each field")}
+
+
+def openapi_document(app: FastAPI, settings: Settings) -> dict:
+    """FastAPI's document, with the job body schema from the models above and the service's limits
+    as the maxima of the numerics fields."""
+    doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+    body = TypeAdapter(JobBody).json_schema(ref_template=REF)
+    components = doc.setdefault("components", {}).setdefault("schemas", {})
+    components.update(body.pop("$defs", {}))
+    components["Problem"] = PROBLEM_SCHEMA
+    numerics = components["Numerics"]["properties"]
+    for name, attr, _ in LIMITS:
+        numerics[name]["maximum"] = min(numerics[name]["maximum"], getattr(settings, attr))
+    for job in ("SimulationJob", "PresetSweepJob", "CasesSweepJob"):
+        components[job]["required"] = sorted(set(components[job].get("required", [])) | {"kind"})
+    components["CasesSweepJob"]["properties"]["cases"]["maxItems"] = settings.max_cases
+    doc["paths"]["/v1/jobs"]["post"]["requestBody"] = {
+        "required": True,
+        "content": {"application/json": {"schema": body}},
+    }
+    return doc
 
 
 def job_document(job: dict, with_result: bool = True) -> dict:
@@ -190,6 +295,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
         return _problem(422, detail, errors=errors)
 
+    @app.exception_handler(sqlite3.Error)
+    async def _on_store_error(request: Request, exc: sqlite3.Error) -> JSONResponse:
+        # A full or read-only disk, a locked file: nothing new is accepted, nothing accepted is lost.
+        log.error("job store: %s", exc)
+        return _problem(
+            503, f"the job store cannot be used ({exc}); retry later", {"Retry-After": str(RETRY_AFTER)}
+        )
+
     @app.exception_handler(Exception)
     async def _on_error(request: Request, exc: Exception) -> JSONResponse:
         return _problem(500, f"internal error: {type(exc).__name__}")
@@ -230,26 +343,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.post(
         "/v1/jobs",
         status_code=202,
-        responses={413: {"description": "body too large"}, 422: {}, 503: {"description": "queue full"}},
-        openapi_extra={
-            "requestBody": {
-                "required": True,
-                "content": {
-                    "application/json": {
-                        "schema": {
-                            "type": "object",
-                            "required": ["kind"],
-                            "properties": {
-                                "kind": {"enum": list(KINDS)},
-                                "spec": {"type": "object"},
-                                "preset": {"enum": list(PRESETS)},
-                                "quick": {"type": "boolean"},
-                                "cases": {"type": "array", "items": {"type": "object"}},
-                            },
-                        }
-                    }
-                },
-            }
+        responses={
+            **UNAUTHORIZED,
+            413: _problem_response("body over max_body_bytes"),
+            **INVALID,
+            503: _problem_response("queue full (max_queued) or the store cannot write; see Retry-After"),
         },
     )
     async def submit_job(request: Request, who: str = Depends(owner)) -> JSONResponse:
@@ -260,7 +358,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise Problem(
                 422, f"body: not valid JSON ({exc})", errors=[{"field": "body", "message": str(exc)}]
             ) from exc
-        body = await run_in_threadpool(normalise_body, doc)
+        body = await run_in_threadpool(normalise_body, doc, settings)
         store, runner = request.app.state.store, request.app.state.runner
         key = job_key(body)
         job = await run_in_threadpool(store.find, key, who)
@@ -278,7 +376,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         doc = job_document(job) | {"deduplicated": not created}
         return JSONResponse(doc, status_code=202, headers={"Location": f"/v1/jobs/{job['id']}"})
 
-    @app.get("/v1/jobs")
+    @app.get("/v1/jobs", responses={**UNAUTHORIZED, **INVALID})
     def list_jobs(
         request: Request,
         status: str | None = Query(None, description=f"one of {', '.join(STATUSES)}"),
@@ -296,11 +394,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "offset": offset,
         }
 
-    @app.get("/v1/jobs/{job_id}")
+    @app.get("/v1/jobs/{job_id}", responses={**UNAUTHORIZED, **NOT_FOUND})
     def get_job(request: Request, job_id: str, who: str = Depends(owner)) -> dict:
         return job_document(job_or_404(request, job_id, who))
 
-    @app.post("/v1/jobs/{job_id}/cancel")
+    @app.post(
+        "/v1/jobs/{job_id}/cancel",
+        responses={**UNAUTHORIZED, **NOT_FOUND, 409: _problem_response("the job has finished")},
+    )
     def cancel_job(request: Request, job_id: str, who: str = Depends(owner)) -> dict:
         job = job_or_404(request, job_id, who)
         if not request.app.state.runner.cancel(job_id):
@@ -308,7 +409,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise Problem(409, f"job {job_id} is {status}: only queued or running jobs can be cancelled")
         return job_document(request.app.state.store.get(job_id, who) or job)
 
-    @app.delete("/v1/jobs/{job_id}", status_code=204)
+    @app.delete(
+        "/v1/jobs/{job_id}",
+        status_code=204,
+        responses={**UNAUTHORIZED, **NOT_FOUND, 409: _problem_response("the job is queued or running")},
+    )
     def delete_job(request: Request, job_id: str, who: str = Depends(owner)) -> Response:
         job = job_or_404(request, job_id, who)
         if not request.app.state.store.delete(job_id, who):
@@ -318,7 +423,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get(
         "/v1/jobs/{job_id}/events",
         response_class=StreamingResponse,
-        responses={200: {"content": {"text/event-stream": {}}, "description": "server-sent events"}},
+        responses={
+            200: {"content": {"text/event-stream": {}}, "description": "server-sent events"},
+            **UNAUTHORIZED,
+            **NOT_FOUND,
+        },
     )
     async def job_events(request: Request, job_id: str, who: str = Depends(owner)) -> StreamingResponse:
         """Server-sent events: `status` when the status changes, `progress` when the progress does;
@@ -363,4 +472,39 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
         )
 
+    @app.get("/v1/jobs/{job_id}/figures", responses={**UNAUTHORIZED, **NOT_FOUND})
+    def list_figures(request: Request, job_id: str, who: str = Depends(owner)) -> dict:
+        """The job's figures: `transient` for a simulation (speed transient and a body/wake snapshot),
+        the sweep figures of fmu.figures for a sweep (those its cases have data for). Written when the
+        job succeeds."""
+        job_or_404(request, job_id, who)
+        names = request.app.state.store.figure_names(job_id)
+        return {"names": names, "urls": [f"/v1/jobs/{job_id}/figures/{n}.png" for n in names]}
+
+    @app.get(
+        "/v1/jobs/{job_id}/figures/{name}.png",
+        response_class=Response,
+        responses={
+            200: {"content": {"image/png": {}}, "description": "the figure"},
+            **UNAUTHORIZED,
+            404: _problem_response("no such job, or no such figure (yet)"),
+        },
+    )
+    def get_figure(request: Request, job_id: str, name: str, who: str = Depends(owner)) -> Response:
+        job = job_or_404(request, job_id, who)
+        if not FIGURE_NAME.fullmatch(name):
+            raise Problem(404, f"figure name {name!r}: names are lower-case letters, digits and _")
+        png = request.app.state.store.figure(job_id, name, who)
+        if png is None:
+            names = request.app.state.store.figure_names(job_id)
+            have = ", ".join(names) if names else f"none yet (the job is {job['status']})"
+            raise Problem(404, f"job {job_id} has no figure {name!r}; it has: {have}")
+        return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=3600"})
+
+    app.openapi = lambda: app.openapi_schema or _cache_openapi(app, settings)
     return app
+
+
+def _cache_openapi(app: FastAPI, settings: Settings) -> dict:
+    app.openapi_schema = openapi_document(app, settings)
+    return app.openapi_schema

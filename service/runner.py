@@ -11,9 +11,11 @@ The store stays the source of truth: at start-up every unfinished job is submitt
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import logging
 import math
+import tempfile
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -61,32 +63,39 @@ def jsonable(obj: Any) -> Any:
 
 
 # -- the task (runs in a Dask worker; must stay importable) ------------------------------------------
-def run_case_task(job_id: str, case: int, spec_json: str) -> dict:
-    """Run one spec to steady state in a worker. Never raises: a failure or a cancellation is a result."""
+class TimeLimit(Exception):
+    """Raised inside the progress callback when a case has run longer than its time limit."""
+
+
+def run_case_task(
+    job_id: str, case: int, spec_json: str, figure: bool = False, time_limit: float | None = None
+) -> dict:
+    """Run one spec to steady state in a worker. Never raises: a failure, a cancellation or the time
+    limit is a result. With ``figure`` the result carries the transient plot as PNG bytes under
+    "_figures" (the runner moves it into the store's figure table)."""
     from distributed import Event, get_worker
 
     from fmu.steady import run
 
     worker = get_worker()
     cancelled = Event(cancel_event_name(job_id))
-    last = [0.0]
-
-    def report(fraction: float) -> None:
-        worker.log_event(TOPIC, {"job": job_id, "case": case, "progress": fraction})
+    t = time.perf_counter()
+    last = [-math.inf]
 
     def progress(fraction: float, message: str = "") -> None:
+        if time_limit is not None and time.perf_counter() - t > time_limit:
+            raise TimeLimit(f"time limit of {time_limit:g} s exceeded ({message or 'starting'})")
         now = time.monotonic()
         if now - last[0] < POLL_INTERVAL:
             return
         last[0] = now
         if cancelled.is_set():
             raise JobCancelled
-        report(fraction)
+        worker.log_event(TOPIC, {"job": job_id, "case": case, "progress": fraction})
 
-    t = time.perf_counter()
     try:
         progress(0.0)
-        return jsonable(run(Spec.model_validate_json(spec_json), progress=progress))
+        result = run(Spec.model_validate_json(spec_json), progress=progress, keep_simulation=figure)
     except JobCancelled:
         return {"cancelled": True}
     except Exception as exc:  # a worker reports, it does not crash
@@ -95,6 +104,26 @@ def run_case_task(job_id: str, case: int, spec_json: str) -> dict:
             "failure": f"{type(exc).__name__}: {exc}",
             "wall_time": time.perf_counter() - t,
         }
+    figures = {}
+    if figure:
+        from fmu.plots import plot_run
+
+        buf = io.BytesIO()
+        try:
+            plot_run(result, buf)
+            figures["transient"] = buf.getvalue()
+        except Exception:  # noqa: BLE001 - a figure that cannot be drawn leaves the result intact
+            log.exception("job %s: transient figure", job_id)
+        del result["simulation"]
+    return jsonable(result) | {"_figures": figures}
+
+
+def sweep_figure_bytes(cases: list[dict], fit: dict) -> dict[str, bytes]:
+    """The sweep figures of fmu.figures as {name: PNG bytes}."""
+    from fmu.figures import sweep_figures
+
+    with tempfile.TemporaryDirectory(prefix="flexswim-figures-") as tmp:
+        return {p.stem: p.read_bytes() for p in sweep_figures(cases, fit, tmp)}
 
 
 # -- the service side ----------------------------------------------------------------------------------
@@ -180,11 +209,15 @@ class Runner:
                 job["id"],
                 i,
                 json.dumps(case["spec"]),
+                job["kind"] == "simulation",
+                self.settings.case_time_limit,
                 key=f"flexswim-{job['id']}-{i}-{time.time_ns()}",
                 pure=False,
             )
             state.futures.append(fut)
-            fut.add_done_callback(lambda f, job_id=job["id"], i=i: self._on_done(job_id, i, f))
+            # Results are written (and sweeps fitted and drawn) on the writer thread, never on the
+            # Dask client's event loop.
+            fut.add_done_callback(lambda f, job_id=job["id"], i=i: self._later(self._on_done, job_id, i, f))
 
     def cancel(self, job_id: str) -> bool:
         """queued/running -> cancelled; stops its tasks (False if it had finished)."""
@@ -201,10 +234,24 @@ class Runner:
         return True
 
     # -- callbacks ---------------------------------------------------------------------------------
+    def _later(self, fn, *args) -> None:
+        """Run fn(*args) on the writer thread (the one thread that writes results), logging failures."""
+
+        def guarded() -> None:
+            try:
+                fn(*args)
+            except Exception:  # noqa: BLE001 - a store error must be seen, and must not stop the thread
+                log.exception("writer: %s%s", fn.__name__, args[:2])
+
+        if not self._closing:
+            try:
+                self._writer.submit(guarded)
+            except RuntimeError:  # shut down meanwhile: the job is rerun at the next start
+                pass
+
     def _on_event(self, event: tuple) -> None:
         _, msg = event
-        if not self._closing:
-            self._writer.submit(self._progress, msg["job"], msg["case"], msg["progress"])
+        self._later(self._progress, msg["job"], msg["case"], msg["progress"])
 
     def _progress(self, job_id: str, case: int, fraction: float) -> None:
         with self._lock:
@@ -235,7 +282,7 @@ class Runner:
             if done:
                 self._jobs.pop(job_id, None)
         if not done:
-            self._writer.submit(self._progress, job_id, case, 0.0)
+            self._progress(job_id, case, 0.0)
             return
         self.store.mark_running(job_id)  # a job may finish before its first progress event arrives
         try:
@@ -248,11 +295,12 @@ class Runner:
         from distributed import Event
 
         if state.kind == "simulation":
-            res = state.results[0]
+            res = dict(state.results[0])
+            figures = res.pop("_figures", None) or {}
             if res.get("St") is None and res.get("failure"):
                 self.store.finish(job_id, "failed", result=jsonable(res), error=res["failure"])
             else:
-                self.store.finish(job_id, "succeeded", result=jsonable(res))
+                self.store.finish(job_id, "succeeded", result=jsonable(res), figures=figures)
         else:
             from fmu.sweep import classify, fit_cases
 
@@ -260,11 +308,20 @@ class Runner:
             for i, case in enumerate(state.cases):
                 spec = Spec.model_validate(case["spec"])
                 res = dict(state.results[i])
+                res.pop("_figures", None)
                 res.setdefault("spec", case["spec"])
                 res["study"] = case.get("study") or classify(spec)
                 res["hash"] = spec.content_hash(__version__)
                 cases.append(res)
-            self.store.finish(job_id, "succeeded", result=jsonable({"cases": cases, "fit": fit_cases(cases)}))
+            fit = fit_cases(cases)
+            try:
+                figures = sweep_figure_bytes(cases, fit)
+            except Exception:  # noqa: BLE001 - the numbers matter more than the pictures
+                log.exception("job %s: sweep figures", job_id)
+                figures = {}
+            self.store.finish(
+                job_id, "succeeded", result=jsonable({"cases": cases, "fit": fit}), figures=figures
+            )
         try:
             Event(cancel_event_name(job_id), client=self.client).clear()
         except Exception:  # noqa: BLE001 - only tidying the scheduler

@@ -34,6 +34,15 @@ class Settings(BaseSettings):
     max_queued: int = Field(1000, ge=1, description="queued + running jobs before 503")
     max_body_bytes: int = Field(1_000_000, ge=1, description="request bodies above this get 413")
     max_attempts: int = Field(3, ge=1, description="runs of one job (restarts included) before it fails")
+    # Limits on what one job may ask for, so that no accepted job can exhaust the machine. A spec over
+    # a limit gets 422 naming the field and the limit; the schema's own bounds still apply below them.
+    max_panels: int = Field(200, ge=4, description="largest numerics.panels accepted")
+    max_steps_per_period: int = Field(400, ge=8, description="largest numerics.steps_per_period accepted")
+    max_periods: int = Field(5000, ge=1, description="largest numerics.max_periods accepted")
+    max_cases: int = Field(2000, ge=1, description="most cases in one sweep")
+    case_time_limit: float = Field(
+        3600.0, gt=0, description="wall time one case may run [s]; then it ends with converged false"
+    )
     # Comma-separated in the environment (FLEXSWIM_API_KEYS=k1,k2); empty: no authentication.
     api_keys: Annotated[list[str], NoDecode] = Field(default_factory=list)
     allow_public: bool = Field(False, description="allow a non-loopback host without api_keys")

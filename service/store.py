@@ -35,9 +35,20 @@ CREATE TABLE IF NOT EXISTS jobs (
     error TEXT,
     attempts INTEGER NOT NULL DEFAULT 0
 );
-CREATE UNIQUE INDEX IF NOT EXISTS jobs_key ON jobs (owner, key);
+-- One live job per (owner, key): a failed or cancelled job leaves the index, so the same body can be
+-- submitted again and run anew, while the ended record is kept.
+DROP INDEX IF EXISTS jobs_key;
+CREATE UNIQUE INDEX IF NOT EXISTS jobs_live_key ON jobs (owner, key)
+    WHERE status IN ('queued', 'running', 'succeeded');
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
+CREATE TABLE IF NOT EXISTS figures (
+    job_id TEXT NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    name TEXT NOT NULL,
+    png BLOB NOT NULL,
+    PRIMARY KEY (job_id, name)
+);
 """
+LIVE = "status IN ('queued', 'running', 'succeeded')"
 
 
 def _now() -> str:
@@ -64,6 +75,7 @@ class JobStore:
         with self._lock:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.execute("PRAGMA foreign_keys=ON")
             self._db.executescript(_SCHEMA)
 
     def close(self) -> None:
@@ -109,22 +121,46 @@ class JobStore:
 
     # -- writes ------------------------------------------------------------------------------------
     def create(self, kind: str, body: dict, key: str, owner: str = "") -> tuple[dict, bool]:
-        """Insert a queued job, or return the existing one with the same key: (job, created)."""
+        """Insert a queued job, or return the live (queued, running or succeeded) one with the same key:
+        (job, created)."""
         job_id = uuid.uuid4().hex
         with self._lock, self._db:
             cur = self._db.execute(
-                "INSERT INTO jobs (id, kind, status, body, key, owner, created_at) "
-                "VALUES (?, ?, 'queued', ?, ?, ?, ?) ON CONFLICT (owner, key) DO NOTHING",
+                "INSERT OR IGNORE INTO jobs (id, kind, status, body, key, owner, created_at) "
+                "VALUES (?, ?, 'queued', ?, ?, ?, ?)",
                 (job_id, kind, json.dumps(body, allow_nan=False), key, owner, _now()),
             )
             created = cur.rowcount > 0
-            row = self._db.execute("SELECT * FROM jobs WHERE owner = ? AND key = ?", (owner, key)).fetchone()
+            row = self._db.execute(
+                f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key)
+            ).fetchone()
         return _row(row), created
 
     def find(self, key: str, owner: str = "") -> dict | None:
+        """The live job with this key, if any (failed and cancelled ones do not answer a resubmission)."""
         with self._lock:
-            cur = self._db.execute("SELECT * FROM jobs WHERE owner = ? AND key = ?", (owner, key))
+            cur = self._db.execute(f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key))
             return _row(cur.fetchone())
+
+    def figure(self, job_id: str, name: str, owner: str = "") -> bytes | None:
+        with self._lock:
+            cur = self._db.execute(
+                "SELECT f.png FROM figures f JOIN jobs j ON j.id = f.job_id "
+                "WHERE f.job_id = ? AND f.name = ? AND j.owner = ?",
+                (job_id, name, owner),
+            )
+            row = cur.fetchone()
+            return None if row is None else bytes(row[0])
+
+    def figure_names(self, job_id: str) -> list[str]:
+        with self._lock:
+            cur = self._db.execute("SELECT name FROM figures WHERE job_id = ? ORDER BY name", (job_id,))
+            return [r[0] for r in cur.fetchall()]
+
+    def integrity_check(self) -> str:
+        """SQLite's own check of the file: 'ok' or the first problems found."""
+        with self._lock:
+            return "; ".join(r[0] for r in self._db.execute("PRAGMA integrity_check").fetchall())
 
     def mark_running(self, job_id: str) -> bool:
         """queued -> running; counts an attempt."""
@@ -146,23 +182,42 @@ class JobStore:
             "UPDATE jobs SET progress = max(progress, ?) WHERE id = ? AND status = 'running'", (p, job_id)
         )
 
-    def finish(self, job_id: str, status: str, result: Any = None, error: str | None = None) -> bool:
-        """queued/running -> succeeded | failed | cancelled; False if it had finished already."""
+    def finish(
+        self,
+        job_id: str,
+        status: str,
+        result: Any = None,
+        error: str | None = None,
+        figures: dict[str, bytes] | None = None,
+    ) -> bool:
+        """queued/running -> succeeded | failed | cancelled, with the job's figures (name -> PNG) in the
+        same transaction; False if it had finished already."""
         if status not in FINISHED:
             raise ValueError(f"status {status!r}: allowed {', '.join(FINISHED)}")
-        return self._update(
-            "UPDATE jobs SET status = ?, finished_at = ?, result = ?, error = ?, "
-            "progress = CASE WHEN ? = 'succeeded' THEN 1 ELSE progress END "
-            "WHERE id = ? AND status IN ('queued', 'running')",
-            (
-                status,
-                _now(),
-                None if result is None else json.dumps(result, allow_nan=False),
-                error,
-                status,
-                job_id,
-            ),
+        args = (
+            status,
+            _now(),
+            None if result is None else json.dumps(result, allow_nan=False),
+            error,
+            status,
+            job_id,
         )
+        with self._lock, self._db:
+            done = (
+                self._db.execute(
+                    "UPDATE jobs SET status = ?, finished_at = ?, result = ?, error = ?, "
+                    "progress = CASE WHEN ? = 'succeeded' THEN 1 ELSE progress END "
+                    "WHERE id = ? AND status IN ('queued', 'running')",
+                    args,
+                ).rowcount
+                > 0
+            )
+            if done and figures:
+                self._db.executemany(
+                    "INSERT OR REPLACE INTO figures (job_id, name, png) VALUES (?, ?, ?)",
+                    [(job_id, name, png) for name, png in figures.items()],
+                )
+        return done
 
     def delete(self, job_id: str, owner: str = "") -> bool:
         """Remove a finished job (its key is free again); False if absent or not finished."""

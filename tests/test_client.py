@@ -118,29 +118,36 @@ def test_cli_errors(url, capsys):
     assert "cannot reach the service" in capsys.readouterr().err
 
 
-def test_api_key_is_sent_and_required(tmp_path, monkeypatch):
-    import subprocess
-
-    real_popen = subprocess.Popen
-
-    def popen(cmd, **kw):  # _start clears FLEXSWIM_*: put the key back for this server only
-        kw["env"] = kw["env"] | {"FLEXSWIM_API_KEYS": "k1"}
-        return real_popen(cmd, **kw)
-
-    monkeypatch.setattr(subprocess, "Popen", popen)
+def test_api_keys_are_required_and_each_key_sees_only_its_jobs(tmp_path):
     port = _free_port()
-    proc = _start(tmp_path / "jobs.sqlite3", port)
+    proc = _start(tmp_path / "jobs.sqlite3", port, env={"FLEXSWIM_API_KEYS": "k1,k2"})
     base = f"http://127.0.0.1:{port}"
     try:
         with httpx.Client(base_url=base, timeout=10) as http:
             _wait_healthy(http, proc)
-            assert http.get("/v1/jobs/nope/events").status_code == 401
+            for headers in ({}, {"Authorization": "Bearer wrong"}, {"Authorization": "k1"}):
+                for method, path in (("GET", "/v1/jobs"), ("GET", "/v1/jobs/nope/events"), ("POST", "/v1/jobs")):
+                    r = http.request(method, path, headers=headers, json={"kind": "simulation"})
+                    assert r.status_code == 401 and r.headers["content-type"].startswith(PROBLEM)
+                    assert r.headers["www-authenticate"] == "Bearer"
+            assert http.get("/healthz").status_code == 200  # the health check stays open
         with Client(base) as anon, pytest.raises(ServiceError) as err:
             anon.list()
         assert err.value.status == 401
-        with Client(base, api_key="k1") as c:
-            job = c.submit_simulation(_spec(0.09))
-            assert c.wait(job.id, timeout=30).status == "succeeded"
+        with Client(base, api_key="k1") as one, Client(base, api_key="k2") as two:
+            job = one.submit_simulation(_spec(0.09))
+            # The other key can neither see, list, cancel, delete nor wait for it ...
+            for call in (two.get, two.cancel, two.delete):
+                with pytest.raises(ServiceError) as err:
+                    call(job.id)
+                assert err.value.status == 404
+            assert job.id not in [j.id for j in two.list(limit=500)]
+            # ... and the same body under the other key is that key's own job, not a shared one.
+            theirs = two.submit_simulation(_spec(0.09))
+            assert theirs.id != job.id and theirs.deduplicated is False
+            assert one.wait(job.id, timeout=30).status == "succeeded"
+            assert two.wait(theirs.id, timeout=30).status == "succeeded"
+            assert [j.id for j in one.list(limit=500)] == [job.id]
         assert main(["jobs", "--url", base, "--api-key", "k1", "--json"]) == 0
     finally:
         _stop(proc)

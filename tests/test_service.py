@@ -15,8 +15,9 @@ import pytest
 
 FAST = {"panels": 10, "steps_per_period": 20, "max_periods": 20, "tolerance": 1e-2}
 # Steady state cannot be reached at this tolerance: the run goes on until it is cancelled.
-ENDLESS = {"panels": 10, "steps_per_period": 20, "max_periods": 100000, "tolerance": 1e-12}
+ENDLESS = {"panels": 10, "steps_per_period": 20, "max_periods": 5000, "tolerance": 1e-12}
 PROBLEM = "application/problem+json"
+PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def _free_port() -> int:
@@ -25,7 +26,8 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start(db, port: int) -> subprocess.Popen:
+def _start(db, port: int, env: dict | None = None) -> subprocess.Popen:
+    """`flexswim serve` with one worker; env: extra FLEXSWIM_*/DASK_* settings for this server only."""
     cmd = [
         sys.executable,
         "-m",
@@ -38,8 +40,8 @@ def _start(db, port: int) -> subprocess.Popen:
         "--workers",
         "1",
     ]
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=clean | (env or {}))
 
 
 def _wait_healthy(http: httpx.Client, proc: subprocess.Popen, timeout: float = 30.0) -> None:
@@ -104,6 +106,11 @@ def test_simulation_job_succeeds_with_result_fields(server):
         assert name in res
     assert res["converged"] and 0.05 < res["St"] < 0.5
     assert res["spec"]["numerics"]["panels"] == 10 and res["version"]
+    figures = server.get(f"/v1/jobs/{job['id']}/figures").json()
+    assert figures["names"] == ["transient"]
+    png = server.get(figures["urls"][0])
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert png.content.startswith(PNG) and len(png.content) > 10_000
 
 
 def test_same_body_answers_the_same_job(server):
@@ -127,6 +134,35 @@ def test_sweep_of_cases_returns_cases_and_fit(server):
     assert [c["A_star"] for c in res["cases"]] == pytest.approx([0.07, 0.09], rel=0.05)
     assert all(c["study"] == "vortex-drag" and c["converged"] for c in res["cases"])
     assert res["fit"]["n_cases"] == 2 and res["fit"]["p"]["n"] == 2
+    names = server.get(f"/v1/jobs/{job['id']}/figures").json()["names"]
+    assert {"st_vs_sw", "st_vs_astar"} <= set(names)
+    png = server.get(f"/v1/jobs/{job['id']}/figures/st_vs_astar.png")
+    assert png.status_code == 200 and png.content.startswith(PNG)
+
+
+def test_figure_names_that_do_not_exist_are_404(server):
+    job = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
+    _wait(server, job["id"])
+    base = f"/v1/jobs/{job['id']}/figures"
+    for name in ("nope.png", "..%2F..%2Fetc%2Fpasswd.png", "%2E%2E.png", "Transient.png", "transient.svg"):
+        r = server.get(f"{base}/{name}")
+        assert r.status_code == 404 and r.headers["content-type"].startswith(PROBLEM), name
+    assert "transient" in server.get(f"{base}/st_map.png").json()["detail"]  # says what there is
+    assert server.get("/v1/jobs/nope/figures/transient.png").status_code == 404
+
+
+def test_numerics_over_the_service_limits_are_422(server):
+    for numerics, env in (
+        ({"panels": 300}, "FLEXSWIM_MAX_PANELS"),
+        ({"steps_per_period": 1000}, "FLEXSWIM_MAX_STEPS_PER_PERIOD"),
+        ({"max_periods": 99999}, "FLEXSWIM_MAX_PERIODS"),
+    ):
+        r = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": numerics}})
+        assert r.status_code == 422 and env in r.json()["detail"], r.text
+        (name,) = numerics
+        assert r.json()["errors"][0]["field"] == f"spec.numerics.{name}"
+    r = server.post("/v1/jobs", json={"kind": "sweep", "cases": [{}, {"numerics": {"panels": 201}}]})
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "cases.1.numerics.panels"
 
 
 def test_invalid_spec_is_422_naming_the_field(server):
@@ -227,3 +263,28 @@ def test_events_stream_of_a_cancelled_job(server):
     assert events[0][0] == "status" and events[0][1]["status"] == "running"
     assert events[-1][0] == "status" and events[-1][1]["status"] == "cancelled"
     assert all(e[1]["status"] == "running" for e in events[:-1])
+
+
+def test_queue_full_is_503_and_a_case_over_its_time_limit_fails_with_the_reason(tmp_path):
+    port = _free_port()
+    env = {"FLEXSWIM_MAX_QUEUED": "1", "FLEXSWIM_CASE_TIME_LIMIT": "1.5"}
+    proc = _start(tmp_path / "jobs.sqlite3", port, env=env)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
+            _wait_healthy(http, proc)
+            body = {"kind": "simulation", "spec": {"numerics": ENDLESS}}
+            first = http.post("/v1/jobs", json=body).json()
+            other = {"kind": "simulation", "spec": {"numerics": FAST}}
+            r = http.post("/v1/jobs", json=other)
+            assert r.status_code == 503 and r.headers["content-type"].startswith(PROBLEM)
+            assert int(r.headers["retry-after"]) > 0
+            assert http.post("/v1/jobs", json=body).json()["id"] == first["id"]  # a known job is no load
+            done = _wait(http, first["id"], timeout=20)
+            assert done["status"] == "failed" and "time limit of 1.5 s exceeded" in done["error"]
+            # The queue has room again; the failed job's body runs anew and the failed record stays.
+            again = http.post("/v1/jobs", json=body)
+            assert again.status_code == 202 and again.json()["deduplicated"] is False
+            assert again.json()["id"] != first["id"]
+            assert http.get(f"/v1/jobs/{first['id']}").json()["status"] == "failed"
+    finally:
+        _stop(proc)
