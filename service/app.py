@@ -19,8 +19,8 @@ from typing import Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response, StreamingResponse
 from fastapi.openapi.utils import get_openapi
+from fastapi.responses import JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -89,7 +89,9 @@ def _check_limits(spec: Spec, where: str, settings: Settings) -> None:
         value, limit = getattr(spec.numerics, name), getattr(settings, attr)
         if value > limit:
             field = f"{where}.numerics.{name}"
-            low = next(m.ge for m in Numerics.model_fields[name].metadata if getattr(m, "ge", None) is not None)
+            low = next(
+                m.ge for m in Numerics.model_fields[name].metadata if getattr(m, "ge", None) is not None
+            )
             raise Problem(
                 422,
                 f"{field}: got {value}; this service accepts {low} <= {name} <= {limit} ({env})",
@@ -153,7 +155,9 @@ def normalise_body(doc: Any, settings: Settings | None = None) -> dict:
             raise Problem(422, "cases: expected a non-empty list of specs")
         if len(cases) > settings.max_cases:
             raise Problem(
-                422, f"cases: {len(cases)} cases; this service accepts 1 to {settings.max_cases} (FLEXSWIM_MAX_CASES)"
+                422,
+                f"cases: {len(cases)} cases; this service accepts 1 to {settings.max_cases} "
+                "(FLEXSWIM_MAX_CASES)",
             )
         specs = [(None, _validate_spec(c, f"cases.{i}")) for i, c in enumerate(cases)]
     for i, (_, spec) in enumerate(specs):
@@ -194,7 +198,10 @@ REF = "#/components/schemas/{model}"
 
 
 def _problem_response(description: str) -> dict:
-    return {"description": description, "content": {PROBLEM: {"schema": {"$ref": REF.format(model="Problem")}}}}
+    return {
+        "description": description,
+        "content": {PROBLEM: {"schema": {"$ref": REF.format(model="Problem")}}},
+    }
 
 
 PROBLEM_SCHEMA = {

@@ -126,7 +126,11 @@ def test_api_keys_are_required_and_each_key_sees_only_its_jobs(tmp_path):
         with httpx.Client(base_url=base, timeout=10) as http:
             _wait_healthy(http, proc)
             for headers in ({}, {"Authorization": "Bearer wrong"}, {"Authorization": "k1"}):
-                for method, path in (("GET", "/v1/jobs"), ("GET", "/v1/jobs/nope/events"), ("POST", "/v1/jobs")):
+                for method, path in (
+                    ("GET", "/v1/jobs"),
+                    ("GET", "/v1/jobs/nope/events"),
+                    ("POST", "/v1/jobs"),
+                ):
                     r = http.request(method, path, headers=headers, json={"kind": "simulation"})
                     assert r.status_code == 401 and r.headers["content-type"].startswith(PROBLEM)
                     assert r.headers["www-authenticate"] == "Bearer"
