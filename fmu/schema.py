@@ -36,14 +36,24 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
 
 
-def _not_bool(x: object) -> object:
-    # pydantic's lax mode would read true as 1.0; a physical quantity is never a boolean.
+def _number(x: object) -> object:
+    # pydantic's lax mode would read true as 1.0 and "1.5" as 1.5; a physical quantity is a number.
     if isinstance(x, bool):
         raise ValueError("must be a number, not a boolean")
+    if isinstance(x, (str, bytes)):
+        raise ValueError("must be a number, not a string")
     return x
 
 
-Real = Annotated[float, BeforeValidator(_not_bool)]
+def _flag(x: object) -> object:
+    # and lax mode would read 0, 1, "yes" and "off" as booleans: a switch is true or false.
+    if not isinstance(x, bool):
+        raise ValueError("must be true or false")
+    return x
+
+
+Real = Annotated[float, BeforeValidator(_number)]
+Flag = Annotated[bool, BeforeValidator(_flag)]
 
 # A variant that is not its union's default must name its "type": without it an object is read as the
 # default variant. Saying so in the JSON schema keeps the unions' "oneOf" exclusive ({} is one variant).
@@ -226,7 +236,7 @@ class Numerics(_Model):
         le=1.0,
         description="relative change of period-mean speed that counts as steady",
     )
-    leading_edge_suction: bool = Field(
+    leading_edge_suction: Flag = Field(
         False, description="add the leading-edge suction force (not in the paper's force)"
     )
     vortex_core: Real = Field(
@@ -240,9 +250,11 @@ class Numerics(_Model):
     @field_validator("panels", "steps_per_period", "max_periods", mode="before")
     @classmethod
     def _integral(cls, v: object) -> object:
-        # JSON clients send 40.0 for 40; accept integral floats, refuse 40.5 and booleans.
+        # JSON clients send 40.0 for 40; accept integral floats, refuse 40.5, booleans and strings.
         if isinstance(v, bool):
             raise ValueError("must be an integer, not a boolean")
+        if isinstance(v, (str, bytes)):
+            raise ValueError("must be an integer, not a string")
         if isinstance(v, float) and v.is_integer():
             return int(v)
         return v

@@ -66,8 +66,12 @@ def _spec_errors(exc: ValidationError, where: str) -> list[dict]:
 
 
 def _validate_spec(data: Any, where: str) -> Spec:
-    if data is None:
-        data = {}
+    if not isinstance(data, dict):  # Spec would read a model instance; JSON gives dicts or nothing
+        raise Problem(
+            422,
+            f"{where}: expected a spec object (got {type(data).__name__})",
+            errors=[{"field": where, "message": "not an object"}],
+        )
     try:
         return Spec.model_validate(data)
     except ValidationError as exc:
@@ -127,7 +131,7 @@ def normalise_body(doc: Any, settings: Settings | None = None) -> dict:
         )
     settings = settings or Settings()
     if kind == "simulation":
-        spec = _validate_spec(doc.get("spec"), "spec")
+        spec = _validate_spec(doc.get("spec", {}), "spec")
         _check_limits(spec, "spec", settings)
         return {"kind": kind, "spec": spec.model_dump(mode="json")}
     preset, cases = doc.get("preset"), doc.get("cases")

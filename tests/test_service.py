@@ -41,14 +41,30 @@ def _start(db, port: int, env: dict | None = None) -> subprocess.Popen:
         "1",
     ]
     clean = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=clean | (env or {}))
+    # The server's log goes to a file beside the store: a pipe nobody reads fills up (64 kB of access
+    # log) and then blocks the server.
+    log = open(f"{db}.log", "ab")  # noqa: SIM115 - the child process owns it from here
+    try:
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=clean | (env or {}))
+    finally:
+        log.close()
+
+
+def _log(proc: subprocess.Popen) -> str:
+    """What the server has written so far (its log file)."""
+    db = proc.args[proc.args.index("--db") + 1]
+    try:
+        with open(f"{db}.log", encoding="utf-8", errors="replace") as f:
+            return f.read()
+    except OSError:
+        return ""
 
 
 def _wait_healthy(http: httpx.Client, proc: subprocess.Popen, timeout: float = 30.0) -> None:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if proc.poll() is not None:
-            raise RuntimeError(f"server exited: {proc.stdout.read().decode()[-2000:]}")
+            raise RuntimeError(f"server exited: {_log(proc)[-2000:]}")
         try:
             if http.get("/healthz").status_code == 200:
                 return
