@@ -505,7 +505,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         job = job_or_404(request, job_id, who)
         if not FIGURE_NAME.fullmatch(name):
             raise Problem(404, f"figure name {name!r}: names are lower-case letters, digits and _")
-        png = request.app.state.store.figure(job_id, name, who)
+        store = request.app.state.store
+        png = store.figure(job_id, name, who)
+        if isinstance(png, dict):  # stored as data: draw it once (object API: safe in this thread)
+            from fmu.plots import draw_run
+
+            png = draw_run(png)
+            store.save_drawn_figure(job_id, name, png)
         if png is None:
             names = request.app.state.store.figure_names(job_id)
             have = ", ".join(names) if names else f"none yet (the job is {job['status']})"

@@ -11,7 +11,6 @@ The store stays the source of truth: at start-up every unfinished job is submitt
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import logging
 import math
@@ -71,7 +70,7 @@ def run_case_task(
     job_id: str, case: int, spec_json: str, figure: bool = False, time_limit: float | None = None
 ) -> dict:
     """Run one spec to steady state in a worker. Never raises: a failure, a cancellation or the time
-    limit is a result. With ``figure`` the result carries the transient plot as PNG bytes under
+    limit is a result. With ``figure`` the result carries the data of the transient figure under
     "_figures" (the runner moves it into the store's figure table)."""
     from distributed import Event, get_worker
 
@@ -106,13 +105,11 @@ def run_case_task(
         }
     figures = {}
     if figure:
-        from fmu.plots import plot_run
+        from fmu.plots import run_plot_data
 
-        buf = io.BytesIO()
         try:
-            plot_run(result, buf)
-            figures["transient"] = buf.getvalue()
-        except Exception:  # noqa: BLE001 - a figure that cannot be drawn leaves the result intact
+            figures["transient"] = jsonable(run_plot_data(result))  # drawn when first asked for
+        except Exception:  # noqa: BLE001 - a figure that cannot be made leaves the result intact
             log.exception("job %s: transient figure", job_id)
         del result["simulation"]
     return jsonable(result) | {"_figures": figures}

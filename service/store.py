@@ -41,10 +41,12 @@ DROP INDEX IF EXISTS jobs_key;
 CREATE UNIQUE INDEX IF NOT EXISTS jobs_live_key ON jobs (owner, key)
     WHERE status IN ('queued', 'running', 'succeeded');
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
+-- A figure is stored drawn (png) or as the data to draw it from (JSON), drawn when first asked for.
 CREATE TABLE IF NOT EXISTS figures (
     job_id TEXT NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
     name TEXT NOT NULL,
-    png BLOB NOT NULL,
+    png BLOB,
+    data TEXT,
     PRIMARY KEY (job_id, name)
 );
 """
@@ -142,15 +144,24 @@ class JobStore:
             cur = self._db.execute(f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key))
             return _row(cur.fetchone())
 
-    def figure(self, job_id: str, name: str, owner: str = "") -> bytes | None:
+    def figure(self, job_id: str, name: str, owner: str = "") -> bytes | dict | None:
+        """The figure's PNG bytes, or the data to draw it from (a dict) if it is not drawn yet."""
         with self._lock:
             cur = self._db.execute(
-                "SELECT f.png FROM figures f JOIN jobs j ON j.id = f.job_id "
+                "SELECT f.png, f.data FROM figures f JOIN jobs j ON j.id = f.job_id "
                 "WHERE f.job_id = ? AND f.name = ? AND j.owner = ?",
                 (job_id, name, owner),
             )
             row = cur.fetchone()
-            return None if row is None else bytes(row[0])
+        if row is None:
+            return None
+        return bytes(row[0]) if row[0] is not None else json.loads(row[1])
+
+    def save_drawn_figure(self, job_id: str, name: str, png: bytes) -> None:
+        """Keep a figure drawn from its data, so that it is drawn once."""
+        self._update(
+            "UPDATE figures SET png = ?, data = NULL WHERE job_id = ? AND name = ?", (png, job_id, name)
+        )
 
     def figure_names(self, job_id: str) -> list[str]:
         with self._lock:
@@ -188,10 +199,10 @@ class JobStore:
         status: str,
         result: Any = None,
         error: str | None = None,
-        figures: dict[str, bytes] | None = None,
+        figures: dict[str, bytes | dict] | None = None,
     ) -> bool:
-        """queued/running -> succeeded | failed | cancelled, with the job's figures (name -> PNG) in the
-        same transaction; False if it had finished already."""
+        """queued/running -> succeeded | failed | cancelled, with the job's figures (name -> PNG bytes,
+        or the data to draw it from) in the same transaction; False if it had finished already."""
         if status not in FINISHED:
             raise ValueError(f"status {status!r}: allowed {', '.join(FINISHED)}")
         args = (
@@ -214,8 +225,13 @@ class JobStore:
             )
             if done and figures:
                 self._db.executemany(
-                    "INSERT OR REPLACE INTO figures (job_id, name, png) VALUES (?, ?, ?)",
-                    [(job_id, name, png) for name, png in figures.items()],
+                    "INSERT OR REPLACE INTO figures (job_id, name, png, data) VALUES (?, ?, ?, ?)",
+                    [
+                        (job_id, name, f, None)
+                        if isinstance(f, bytes)
+                        else (job_id, name, None, json.dumps(f))
+                        for name, f in figures.items()
+                    ],
                 )
         return done
 
