@@ -169,6 +169,10 @@ def main() -> int:
         f"| com = centroid (not numerics: the reference point) | {r['St']:.5f} | "
         f"{r['St'] / base['St'] - 1:+.2%} | {r['periods']} |"
     )
+    from service_load import service_section
+
+    lines += ["", *service_section()]
+    print("\n".join(lines[-6:]), flush=True)
     lines += ["", f"Whole report: {time.perf_counter() - t_start:.0f} s.", ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines))
