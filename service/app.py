@@ -341,6 +341,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "status": "ok",
             "version": __version__,
             "workers": request.app.state.runner.workers(),
+            "dask": request.app.state.runner.dask_status(),
             "active_jobs": request.app.state.store.count_active(),
         }
 

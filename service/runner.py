@@ -11,9 +11,11 @@ The store stays the source of truth: at start-up every unfinished job is submitt
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import logging
 import math
+import sqlite3
 import tempfile
 import threading
 import time
@@ -32,6 +34,8 @@ log = logging.getLogger("flexswim.service")
 TOPIC = "flexswim-progress"
 # A task checks for cancellation and reports progress at most this often [s].
 POLL_INTERVAL = 0.2
+# The longest a health check waits for the Dask scheduler [s].
+HEALTH_TIMEOUT = 2.0
 
 
 class JobCancelled(Exception):
@@ -46,6 +50,20 @@ def job_key(body: dict) -> str:
     """Content hash of a normalised job body and the model version: the job's identity."""
     canonical = json.dumps(body, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(f"{__version__}\n{canonical}".encode()).hexdigest()
+
+
+def resolve(path: str):
+    """The function named by "module:function"."""
+    module, _, name = path.partition(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise ValueError(f"{path!r}: not an importable module:function ({exc})") from exc
+
+
+def nonfinite_fields(result: dict) -> list[str]:
+    """Top-level numbers of a result that are NaN or infinite."""
+    return [k for k, v in result.items() if isinstance(v, float) and not math.isfinite(v)]
 
 
 def jsonable(obj: Any) -> Any:
@@ -130,9 +148,11 @@ class _Running:
 
     kind: str
     cases: list[dict]
-    futures: list = field(default_factory=list)
+    futures: dict = field(default_factory=dict)  # case -> its current Dask future
     results: dict[int, dict] = field(default_factory=dict)
     progress: dict[int, float] = field(default_factory=dict)
+    lost: set[int] = field(default_factory=set)  # cases whose tasks the scheduler lost
+    resubmits: int = 0
 
 
 class Runner:
@@ -146,6 +166,11 @@ class Runner:
         self._closing = False
         # Progress writes leave the Dask client's event loop through this thread.
         self._writer = ThreadPoolExecutor(1, thread_name_prefix="flexswim-store")
+        self._lost = threading.Event()  # set when a case's task was lost with the scheduler
+        self._unwritten: dict[str, _Running] = {}  # finished jobs the store could not take yet
+        # What runs a case and what fits a sweep (settings.task / settings.fit: faults are injected there).
+        self.task = resolve(settings.task)
+        self.fit = resolve(settings.fit)
 
     # -- life cycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -155,10 +180,53 @@ class Runner:
 
         self.client, self.cluster = _client(self.settings.scheduler, self.settings.workers)
         self.client.subscribe_topic(TOPIC, self._on_event)
+        threading.Thread(target=self._watchdog, name="flexswim-watchdog", daemon=True).start()
         self.recover()
+
+    def _watchdog(self) -> None:
+        """Once a second: write the finished jobs the store refused (full or read-only disk), and
+        resubmit the cases whose tasks a lost scheduler took with it once the client is connected
+        again (Dask cancels every pending future when its scheduler goes away). A job that loses its
+        tasks more than max_attempts times fails with the reason."""
+        while not self._closing:
+            if self._unwritten:
+                self._later(self._retry_unwritten)
+            if not self._lost.wait(1.0) or self._closing:
+                continue
+            if self.client.status != "running":  # reconnecting: the scheduler is still away
+                time.sleep(0.5)
+                continue
+            self._lost.clear()
+            try:
+                self.client.subscribe_topic(TOPIC, self._on_event)  # the new scheduler knows nothing
+            except Exception:  # noqa: BLE001 - progress is cosmetic; results are not
+                log.warning("could not subscribe to progress events again")
+            with self._lock:
+                todo = [(j, st, sorted(st.lost)) for j, st in self._jobs.items() if st.lost]
+                for _, st, _ in todo:
+                    st.lost.clear()
+                    st.resubmits += 1
+            for job_id, st, cases in todo:
+                if st.resubmits > self.settings.max_attempts:
+                    with self._lock:
+                        self._jobs.pop(job_id, None)
+                    self.store.finish(
+                        job_id,
+                        "failed",
+                        error=f"its Dask tasks were lost {st.resubmits} times (scheduler restarts)",
+                    )
+                    continue
+                log.warning("job %s: resubmitting %d case(s) lost with the scheduler", job_id, len(cases))
+                try:
+                    self._submit_cases(job_id, st, cases)
+                except Exception:  # noqa: BLE001 - disconnected again: try once more later
+                    with self._lock:
+                        st.lost.update(cases)
+                    self._lost.set()
 
     def stop(self) -> None:
         self._closing = True  # results arriving from here on are not written: the jobs get rerun
+        self._lost.set()
         if self.client is not None:
             try:
                 self.client.unsubscribe_topic(TOPIC)
@@ -185,12 +253,18 @@ class Runner:
             self.submit(job)
 
     def workers(self) -> int:
-        if self.client is None:
+        """Workers the scheduler knows of; 0 while it cannot be reached (answers within about 2 s)."""
+        if self.client is None or self.client.status != "running":
             return 0
         try:
-            return len(self.client.scheduler_info(n_workers=-1)["workers"])
+            info = self.client.sync(self.client.scheduler.identity, callback_timeout=HEALTH_TIMEOUT)
+            return len(info["workers"])
         except Exception:  # noqa: BLE001 - a health check must answer
             return 0
+
+    def dask_status(self) -> str:
+        """The Dask client's connection: 'running' when connected, else e.g. 'connecting'."""
+        return "none" if self.client is None else str(self.client.status)
 
     # -- jobs --------------------------------------------------------------------------------------
     def submit(self, job: dict) -> None:
@@ -200,21 +274,25 @@ class Runner:
         state = _Running(job["kind"], cases)
         with self._lock:
             self._jobs[job["id"]] = state
-        for i, case in enumerate(cases):
+        self._submit_cases(job["id"], state, range(len(cases)))
+
+    def _submit_cases(self, job_id: str, state: _Running, indices) -> None:
+        for i in indices:
             fut = self.client.submit(
-                run_case_task,
-                job["id"],
+                self.task,
+                job_id,
                 i,
-                json.dumps(case["spec"]),
-                job["kind"] == "simulation",
+                json.dumps(state.cases[i]["spec"]),
+                state.kind == "simulation",
                 self.settings.case_time_limit,
-                key=f"flexswim-{job['id']}-{i}-{time.time_ns()}",
+                key=f"flexswim-{job_id}-{i}-{time.time_ns()}",
                 pure=False,
             )
-            state.futures.append(fut)
+            with self._lock:
+                state.futures[i] = fut
             # Results are written (and sweeps fitted and drawn) on the writer thread, never on the
             # Dask client's event loop.
-            fut.add_done_callback(lambda f, job_id=job["id"], i=i: self._later(self._on_done, job_id, i, f))
+            fut.add_done_callback(lambda f, i=i: self._later(self._on_done, job_id, i, f))
 
     def cancel(self, job_id: str) -> bool:
         """queued/running -> cancelled; stops its tasks (False if it had finished)."""
@@ -226,7 +304,7 @@ class Runner:
             from distributed import Event
 
             Event(cancel_event_name(job_id), client=self.client).set()
-            for fut in state.futures:
+            for fut in list(state.futures.values()):
                 fut.cancel()
         return True
 
@@ -261,14 +339,29 @@ class Runner:
         self.store.set_progress(job_id, min(total, 0.99))
 
     def _on_done(self, job_id: str, case: int, fut) -> None:
-        if self._closing or fut.cancelled():
+        if self._closing:
+            return
+        if fut.cancelled():  # by cancel() (the job is gone from _jobs), or lost with the scheduler
+            with self._lock:
+                state = self._jobs.get(job_id)
+                if state is not None and state.futures.get(case) is fut:
+                    state.lost.add(case)
+                    self._lost.set()
             return
         try:
             res = fut.result()
-        except Exception as exc:  # e.g. KilledWorker after repeated worker deaths
-            res = {"converged": False, "failure": f"worker failed: {type(exc).__name__}: {exc}"}
+        except Exception as exc:  # the task raised, or KilledWorker after repeated worker deaths
+            res = {"converged": False, "failure": f"the task failed: {type(exc).__name__}: {exc}"}
+        if not isinstance(res, dict):
+            res = {"converged": False, "failure": f"the case returned {type(res).__name__}, not a result"}
         if res.get("cancelled"):
             return
+        bad = nonfinite_fields(res)
+        if bad:  # a result is finite or it is a failure: NaN never reaches a client as a number
+            res = dict(res, converged=False, St=None)
+            res["failure"] = f"non-finite numbers in the result ({', '.join(bad)})" + (
+                f"; {res['failure']}" if res.get("failure") else ""
+            )
         with self._lock:
             state = self._jobs.get(job_id)
             if state is None:
@@ -279,14 +372,36 @@ class Runner:
             if done:
                 self._jobs.pop(job_id, None)
         if not done:
-            self._progress(job_id, case, 0.0)
+            try:
+                self._progress(job_id, case, 0.0)
+            except sqlite3.Error:  # progress is not worth keeping; the result is kept in memory
+                pass
             return
-        self.store.mark_running(job_id)  # a job may finish before its first progress event arrives
+        self._write_finished(job_id, state)
+
+    def _write_finished(self, job_id: str, state: _Running) -> None:
+        """Fit (for a sweep) and write a finished job. If the store cannot be written (a full or
+        read-only disk), the job is kept in memory and written again every second until it can."""
         try:
-            self._finish(job_id, state)
-        except Exception as exc:  # noqa: BLE001 - a bug in the fit must not leave the job running
-            log.exception("job %s", job_id)
-            self.store.finish(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
+            self.store.mark_running(job_id)  # a job may finish before its first progress event arrives
+            try:
+                self._finish(job_id, state)
+            except sqlite3.Error:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a bug in the fit must not leave the job running
+                log.exception("job %s", job_id)
+                self.store.finish(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
+        except sqlite3.Error as exc:
+            log.error("job %s: the store cannot be written (%s); retrying", job_id, exc)
+            with self._lock:
+                self._unwritten[job_id] = state
+
+    def _retry_unwritten(self) -> None:
+        with self._lock:
+            todo = list(self._unwritten.items())
+            self._unwritten.clear()
+        for job_id, state in todo:
+            self._write_finished(job_id, state)
 
     def _finish(self, job_id: str, state: _Running) -> None:
         from distributed import Event
@@ -299,7 +414,7 @@ class Runner:
             else:
                 self.store.finish(job_id, "succeeded", result=jsonable(res), figures=figures)
         else:
-            from fmu.sweep import classify, fit_cases
+            from fmu.sweep import classify
 
             cases = []
             for i, case in enumerate(state.cases):
@@ -310,7 +425,7 @@ class Runner:
                 res["study"] = case.get("study") or classify(spec)
                 res["hash"] = spec.content_hash(__version__)
                 cases.append(res)
-            fit = fit_cases(cases)
+            fit = self.fit(cases)
             try:
                 figures = sweep_figure_bytes(cases, fit)
             except Exception:  # noqa: BLE001 - the numbers matter more than the pictures

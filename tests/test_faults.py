@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import signal
 import time
+from pathlib import Path
 
 import httpx
 import psutil
@@ -162,3 +163,171 @@ def test_a_job_whose_worker_dies_beyond_the_retry_limit_fails_with_the_reason(tm
             assert _wait(http, other["id"], timeout=30)["status"] == "succeeded", _log(proc)[-3000:]
     finally:
         _stop(proc)
+
+
+def test_external_scheduler_stopped_and_restarted_while_jobs_wait(tmp_path, long_reference):
+    from service.devcluster import ProcessCluster
+
+    long_spec, reference = long_reference
+    port = _free_port()
+    with ProcessCluster(workers=1, log_dir=tmp_path / "dask") as cluster:
+        proc = _start(tmp_path / "jobs.sqlite3", port, env={"FLEXSWIM_SCHEDULER": cluster.address})
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
+                _wait_healthy(http, proc)
+                running = http.post("/v1/jobs", json={"kind": "simulation", "spec": long_spec}).json()
+                waiting = [
+                    http.post(
+                        "/v1/jobs",
+                        json={"kind": "simulation", "spec": {"gait": {"amplitude": a}, "numerics": FAST}},
+                    ).json()["id"]
+                    for a in (0.13, 0.15)
+                ]
+                _wait_progress(http, running["id"], 0.05)
+                cluster.kill_scheduler()
+                cluster.kill_workers()
+                time.sleep(2)
+                assert http.get("/healthz").status_code == 200  # the service keeps answering
+                assert http.get(f"/v1/jobs/{waiting[0]}").json()["status"] in ("queued", "running")
+                cluster.start_scheduler()
+                cluster.add_worker()
+                jobs = [_wait(http, j, timeout=90) for j in (running["id"], *waiting)]
+                assert [j["status"] for j in jobs] == ["succeeded"] * 3, [j["error"] for j in jobs]
+                assert jobs[0]["result"]["St"] == reference["St"]  # rerun from scratch, same numbers
+                assert http.get("/healthz").json()["workers"] == 1
+        finally:
+            _stop(proc)
+
+
+TESTS = Path(__file__).resolve().parent
+
+
+def _inject(**settings: str) -> dict:
+    """Environment for a server whose settings name functions in tests/faulty.py."""
+    env = {"PYTHONPATH": os.pathsep.join(p for p in (str(TESTS), os.environ.get("PYTHONPATH", "")) if p)}
+    return env | {f"FLEXSWIM_{k.upper()}": v for k, v in settings.items()}
+
+
+def _integrity(db) -> str:
+    store = JobStore(db)
+    try:
+        return store.integrity_check()
+    finally:
+        store.close()
+
+
+def test_a_case_that_raises_or_returns_nonfinite_numbers_fails_with_the_reason(tmp_path):
+    from faulty import NONFINITE_AMPLITUDE, RAISE_AMPLITUDE
+
+    port = _free_port()
+    proc = _start(tmp_path / "jobs.sqlite3", port, env=_inject(task="faulty:by_amplitude"))
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
+            _wait_healthy(http, proc)
+
+            def spec(a):
+                return {"gait": {"amplitude": a}, "numerics": FAST}
+
+            raised = http.post("/v1/jobs", json={"kind": "simulation", "spec": spec(RAISE_AMPLITUDE)}).json()
+            nonfinite = http.post(
+                "/v1/jobs", json={"kind": "simulation", "spec": spec(NONFINITE_AMPLITUDE)}
+            ).json()
+            cases = [spec(RAISE_AMPLITUDE), spec(NONFINITE_AMPLITUDE), spec(0.1), spec(0.11)]
+            sweep = http.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
+            raised, nonfinite, sweep = (_wait(http, j["id"], timeout=60) for j in (raised, nonfinite, sweep))
+            assert (
+                raised["status"] == "failed" and "RuntimeError: injected: this case raised" in raised["error"]
+            )
+            assert nonfinite["status"] == "failed"
+            assert "non-finite numbers in the result (St, U)" in nonfinite["error"]
+            text = http.get(f"/v1/jobs/{nonfinite['id']}").text
+            assert "NaN" not in text and "Infinity" not in text  # strict JSON: null, not NaN
+            assert sweep["status"] == "succeeded", sweep["error"]
+            c = sweep["result"]["cases"]
+            assert not c[0]["converged"] and "injected" in c[0]["failure"]
+            assert not c[1]["converged"] and "non-finite" in c[1]["failure"] and c[1]["St"] is None
+            assert c[2]["converged"] and c[3]["converged"]
+            assert sweep["result"]["fit"]["n_cases"] == 4 and sweep["result"]["fit"]["n_used"] == 2
+            ok = http.post("/v1/jobs", json={"kind": "simulation", "spec": spec(0.12)}).json()
+            assert _wait(http, ok["id"])["status"] == "succeeded"
+    finally:
+        _stop(proc)
+    assert _integrity(tmp_path / "jobs.sqlite3") == "ok"
+
+
+def test_server_sigkill_during_a_sweep_fit(tmp_path):
+    db, port = tmp_path / "jobs.sqlite3", _free_port()
+    marker = tmp_path / "fit-started"
+    env = _inject(fit="faulty:slow_fit") | {"FLEXSWIM_TEST_FIT_MARKER": str(marker)}
+    proc = _start(db, port, env=env)
+    base = f"http://127.0.0.1:{port}"
+    with httpx.Client(base_url=base, timeout=10) as http:
+        _wait_healthy(http, proc)
+        cases = [{"gait": {"amplitude": a}, "numerics": FAST} for a in (0.1, 0.12)]
+        job = http.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
+        t0 = time.monotonic()
+        while not marker.exists():
+            assert time.monotonic() - t0 < 60, "the fit never started"
+            time.sleep(0.05)
+    _sigkill(proc)  # in the middle of the fit: both cases computed, nothing written
+    proc = _start(db, port)  # the real fit this time
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            done = _wait(http, job["id"], timeout=60)
+            assert done["status"] == "succeeded" and done["result"]["fit"]["n_used"] == 2
+    finally:
+        _stop(proc)
+    store = JobStore(db)
+    try:
+        assert store.integrity_check() == "ok" and store.get(job["id"])["attempts"] == 2
+    finally:
+        store.close()
+
+
+def test_server_sigkill_during_submissions_keeps_every_accepted_job(tmp_path):
+    import threading
+
+    from service.loadtest import tiny_job
+
+    db, port = tmp_path / "jobs.sqlite3", _free_port()
+    base = f"http://127.0.0.1:{port}"
+    proc = _start(db, port)
+    with httpx.Client(base_url=base, timeout=10) as http:
+        _wait_healthy(http, proc)
+    accepted: list[str] = []
+    failed: list[str] = []
+
+    def submit(k: int) -> None:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            for i in range(10_000):
+                try:
+                    r = http.post("/v1/jobs", json=tiny_job(k * 100_000 + i))
+                except httpx.HTTPError as exc:  # the server is gone: this one was not accepted
+                    failed.append(type(exc).__name__)
+                    return
+                if r.status_code == 202:
+                    accepted.append(r.json()["id"])
+
+    threads = [threading.Thread(target=submit, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    time.sleep(2.0)
+    _sigkill(proc)
+    for t in threads:
+        t.join(timeout=30)
+    assert len(accepted) > 20 and len(failed) == 4
+    proc = _start(db, port)
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            from service.loadtest import wait_until_idle
+
+            wait_until_idle(base, timeout=120)
+            statuses = {http.get(f"/v1/jobs/{j}").json()["status"] for j in accepted}
+            assert statuses == {"succeeded"}
+            total = http.get("/v1/jobs", params={"limit": 1}).json()["total"]
+            assert len(accepted) <= total <= len(accepted) + 4  # at most the 4 in flight besides
+    finally:
+        _stop(proc)
+    assert _integrity(db) == "ok"

@@ -26,8 +26,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start(db, port: int, env: dict | None = None) -> subprocess.Popen:
-    """`flexswim serve` with one worker; env: extra FLEXSWIM_*/DASK_* settings for this server only."""
+def _start(db, port: int, env: dict | None = None, log=None) -> subprocess.Popen:
+    """`flexswim serve` with one worker; env: extra FLEXSWIM_*/DASK_* settings for this server only;
+    its output goes to ``log`` (default: beside the store)."""
     cmd = [
         sys.executable,
         "-m",
@@ -43,18 +44,20 @@ def _start(db, port: int, env: dict | None = None) -> subprocess.Popen:
     clean = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
     # The server's log goes to a file beside the store: a pipe nobody reads fills up (64 kB of access
     # log) and then blocks the server.
-    log = open(f"{db}.log", "ab")  # noqa: SIM115 - the child process owns it from here
+    log_path = str(log or f"{db}.log")
+    out = open(log_path, "ab")  # noqa: SIM115 - the child process owns it from here
     try:
-        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=clean | (env or {}))
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=clean | (env or {}))
     finally:
-        log.close()
+        out.close()
+    proc.log_path = log_path
+    return proc
 
 
 def _log(proc: subprocess.Popen) -> str:
     """What the server has written so far (its log file)."""
-    db = proc.args[proc.args.index("--db") + 1]
     try:
-        with open(f"{db}.log", encoding="utf-8", errors="replace") as f:
+        with open(proc.log_path, encoding="utf-8", errors="replace") as f:
             return f.read()
     except OSError:
         return ""

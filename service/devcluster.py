@@ -1,0 +1,142 @@
+"""A Dask cluster of separate processes on loopback: one `dask scheduler` and any number of `dask worker`
+processes (one thread each), started and stopped at will. For the fault tests and the scale-out
+benchmark, and for trying `flexswim serve --scheduler` on one machine:
+
+    with ProcessCluster(workers=2) as cluster:
+        ...  # flexswim serve --scheduler cluster.address
+        cluster.add_worker()
+        cluster.kill_scheduler(); cluster.start_scheduler()  # same address
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _dask() -> str:
+    exe = Path(sys.executable).with_name("dask")
+    if not exe.exists():
+        raise FileNotFoundError(f"the dask command line is not installed beside {sys.executable}")
+    return str(exe)
+
+
+class ProcessCluster:
+    """Scheduler and workers as child processes; the scheduler keeps its port across restarts."""
+
+    def __init__(self, workers: int = 1, port: int | None = None, log_dir: str | Path | None = None):
+        self.port = port or _free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.log_dir = Path(log_dir) if log_dir else None
+        self.scheduler: subprocess.Popen | None = None
+        self.workers: list[subprocess.Popen] = []
+        self._initial = workers
+
+    def _spawn(self, args: list[str], name: str) -> subprocess.Popen:
+        out = subprocess.DEVNULL
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            out = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 - the child owns it
+        try:
+            return subprocess.Popen(
+                [_dask(), *args], stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ)
+            )
+        finally:
+            if out is not subprocess.DEVNULL:
+                out.close()
+
+    # -- scheduler ---------------------------------------------------------------------------------
+    def start_scheduler(self, timeout: float = 30.0) -> None:
+        args = ["scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard"]
+        self.scheduler = self._spawn(args, "scheduler")
+        t = time.monotonic()
+        while time.monotonic() - t < timeout:
+            if self.scheduler.poll() is not None:
+                raise RuntimeError("the dask scheduler exited at start-up")
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", self.port)) == 0:
+                    return
+            time.sleep(0.1)
+        raise TimeoutError(f"no scheduler listening on {self.address}")
+
+    def kill_scheduler(self) -> None:
+        """SIGKILL the scheduler (its workers are left to notice)."""
+        if self.scheduler is not None:
+            self.scheduler.kill()
+            self.scheduler.wait()
+            self.scheduler = None
+
+    # -- workers -----------------------------------------------------------------------------------
+    def add_worker(self) -> subprocess.Popen:
+        args = ["worker", self.address, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"]
+        w = self._spawn(args, f"worker-{len(self.workers)}")
+        self.workers.append(w)
+        return w
+
+    def kill_workers(self) -> None:
+        for w in self.workers:
+            _kill_tree(w)
+        self.workers = []
+
+    def wait_for_workers(self, n: int, timeout: float = 60.0) -> None:
+        from distributed import Client
+
+        with Client(self.address, timeout="30s") as c:
+            c.wait_for_workers(n, timeout=timeout)
+
+    # -- all ---------------------------------------------------------------------------------------
+    def __enter__(self) -> ProcessCluster:
+        self.start_scheduler()
+        for _ in range(self._initial):
+            self.add_worker()
+        if self._initial:
+            self.wait_for_workers(self._initial)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        for w in self.workers:
+            w.send_signal(signal.SIGINT)
+        for w in self.workers:
+            try:
+                w.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                _kill_tree(w)
+        self.workers = []
+        if self.scheduler is not None:
+            self.scheduler.send_signal(signal.SIGINT)
+            try:
+                self.scheduler.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.kill_scheduler()
+            self.scheduler = None
+
+
+def _kill_tree(proc: subprocess.Popen) -> None:
+    """SIGKILL a `dask worker` and the worker process its nanny started."""
+    try:
+        import psutil
+
+        children = psutil.Process(proc.pid).children(recursive=True)
+    except Exception:  # noqa: BLE001 - already gone
+        children = []
+    proc.kill()
+    for c in children:
+        try:
+            c.kill()
+        except Exception:  # noqa: BLE001 - already gone
+            pass
+    proc.wait()
