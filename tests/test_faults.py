@@ -331,3 +331,63 @@ def test_server_sigkill_during_submissions_keeps_every_accepted_job(tmp_path):
     finally:
         _stop(proc)
     assert _integrity(db) == "ok"
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 1 MiB tmpfs for the store (a real full file system); skipped where the test may not mount one
+    (it needs root). A read-only disk cannot be made this way: a file system with files open for
+    writing cannot be remounted read-only (EBUSY)."""
+    import subprocess
+
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def _remount(mnt, options: str) -> None:
+    import subprocess
+
+    subprocess.run(["mount", "-o", f"remount,{options}", str(mnt)], check=True, capture_output=True)
+
+
+def test_a_full_store_answers_503_and_keeps_every_accepted_job(tmp_path, small_disk):
+    from service.loadtest import tiny_job, wait_until_idle
+
+    db, port = small_disk / "jobs.sqlite3", _free_port()
+    base = f"http://127.0.0.1:{port}"
+    proc = _start(db, port, log=tmp_path / "server.log")
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            accepted, refused = [], []
+            for i in range(3000):  # ~1 kB a job and its result: 1 MiB is full long before
+                r = http.post("/v1/jobs", json=tiny_job(i))
+                if r.status_code == 202:
+                    accepted.append(r.json()["id"])
+                    continue
+                assert r.status_code == 503 and r.headers["content-type"].startswith(
+                    "application/problem+json"
+                )
+                assert "store" in r.json()["detail"] and int(r.headers["retry-after"]) > 0
+                refused.append(i)
+                if len(refused) >= 3:
+                    break
+            assert refused and len(accepted) > 50, (len(accepted), _log(proc)[-2000:])
+            assert http.get("/healthz").status_code == 200
+            assert http.get(f"/v1/jobs/{accepted[0]}").status_code == 200  # reads still work
+
+            _remount(small_disk, "size=64m")  # room again: the kept results are written
+            wait_until_idle(base, timeout=120)
+            assert {http.get(f"/v1/jobs/{j}").json()["status"] for j in accepted} == {"succeeded"}
+
+            assert http.get("/v1/jobs", params={"limit": 1}).json()["total"] == len(accepted)
+    finally:
+        _stop(proc)
+    assert _integrity(db) == "ok"
