@@ -358,17 +358,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         responses={
             **UNAUTHORIZED,
             413: _problem_response("body over max_body_bytes"),
+            415: _problem_response("the body is not application/json"),
             **INVALID,
             503: _problem_response("queue full (max_queued) or the store cannot write; see Retry-After"),
         },
     )
     async def submit_job(request: Request, who: str = Depends(owner)) -> JSONResponse:
+        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if ctype != "application/json" and not (ctype.startswith("application/") and ctype.endswith("+json")):
+            raise Problem(415, f"content-type {ctype or 'missing'!r}: send application/json")
         raw = await _read_body(request, settings.max_body_bytes)
         try:
             doc = json.loads(raw)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise Problem(
                 422, f"body: not valid JSON ({exc})", errors=[{"field": "body", "message": str(exc)}]
+            ) from exc
+        except RecursionError as exc:
+            raise Problem(
+                422,
+                "body: JSON nested too deeply",
+                errors=[{"field": "body", "message": "nested too deeply"}],
             ) from exc
         body = await run_in_threadpool(normalise_body, doc, settings)
         store, runner = request.app.state.store, request.app.state.runner

@@ -307,3 +307,37 @@ def test_queue_full_is_503_and_a_case_over_its_time_limit_fails_with_the_reason(
             assert http.get(f"/v1/jobs/{first['id']}").json()["status"] == "failed"
     finally:
         _stop(proc)
+
+
+def test_hostile_bodies_get_a_clear_4xx_and_the_service_stays_healthy(server):
+    deep = b"[" * 200_000 + b"]" * 200_000  # 400 kB: under the size limit, past any parser's stack
+    cases = [
+        (deep, "application/json", 422, "nested too deeply"),
+        (
+            b'{"kind": "simulation", "spec": {"gait": ' + b"[" * 50_000 + b"]" * 50_000 + b"}}",
+            "application/json",
+            422,
+            "",
+        ),
+        (b'{"kind": "simulation"}', "text/plain", 415, "application/json"),
+        (b'{"kind": "simulation"}', "", 415, "missing"),
+        (b"kind=simulation", "application/x-www-form-urlencoded", 415, ""),
+        (b'{"kind": "simulation", "spec": {"body": {"length": 1e400}}}', "application/json", 422, "finite"),
+        (
+            b'{"kind": "simulation", "spec": {"gait": {"amplitude": "0.1"}}}',
+            "application/json",
+            422,
+            "string",
+        ),
+        (b'{"kind": "simulation", "spec": [1, 2]}', "application/json", 422, "spec"),
+        (b'"just a string"', "application/json", 422, "object"),
+        (b"\xff\xfe\x00", "application/json", 422, "JSON"),
+        (b'{"kind": "sweep", "cases": []}', "application/json", 422, "cases"),
+        (b'{"kind": "sweep", "preset": "paper", "quick": "yes"}', "application/json", 422, "quick"),
+    ]
+    for body, ctype, status, fragment in cases:
+        headers = {"content-type": ctype} if ctype else {}
+        r = server.post("/v1/jobs", content=body, headers=headers)
+        assert r.status_code == status, (body[:60], r.status_code, r.text[:200])
+        assert r.headers["content-type"].startswith(PROBLEM) and fragment in r.json()["detail"], r.text[:300]
+    assert server.get("/healthz").status_code == 200
