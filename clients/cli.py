@@ -25,6 +25,7 @@ from fmu.schema import (
     Spec,
     WaveGait,
     format_validation_error,
+    one_line,
 )
 
 # Option -> (section, field). Sections and fields are the schema's; the option is the field name
@@ -102,15 +103,25 @@ def spec_from_args(args: argparse.Namespace) -> Spec:
     if args.spec is not None:
         try:
             data = json.loads(args.spec.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+        # ValueError: not JSON, not UTF-8, a NUL in the path, an integer over 4300 digits;
+        # RecursionError: nested too deeply for the json module.
+        except (OSError, ValueError, RecursionError) as exc:
             raise UsageError(f"--spec {args.spec}: {exc}") from exc
         if not isinstance(data, dict):
             raise UsageError(f"--spec {args.spec}: expected a JSON object")
+
+    def section_of(key: str) -> dict:  # the spec file's section an option goes into
+        sec = data.setdefault(key, {})
+        if not isinstance(sec, dict):
+            raise UsageError(f"--spec {args.spec}: {key!r} must be a JSON object, not {type(sec).__name__}")
+        return sec
+
     if args.gait is not None:
-        data.setdefault("gait", {})["type"] = args.gait
+        section_of("gait")["type"] = args.gait
     if args.towed_speed is not None:
         data["motion"] = {"type": "towed", "speed": args.towed_speed}
-    gait_type = data.get("gait", {}).get("type", "wave")
+    gait = data.get("gait", {})
+    gait_type = gait.get("type", "wave") if isinstance(gait, dict) else "wave"
     gait_fields = (WaveGait if gait_type == "wave" else HeavePitchGait).model_fields
     for opt, (section, name, _field) in spec_options().items():
         value = getattr(args, opt[2:].replace("-", "_"))
@@ -118,7 +129,7 @@ def spec_from_args(args: argparse.Namespace) -> Spec:
             continue
         if section == "gait" and name not in gait_fields:
             raise UsageError(f"{opt} does not apply to gait type '{gait_type}'")
-        data.setdefault(section, {})[name] = value
+        section_of(section)[name] = value
     return Spec.model_validate(data)
 
 
@@ -510,13 +521,13 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except UsageError as exc:
-        print(f"flexswim: error: {exc}", file=sys.stderr)
+        print(f"flexswim: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except ValidationError as exc:
-        print(f"flexswim: invalid spec: {format_validation_error(exc)}", file=sys.stderr)
+        print(f"flexswim: invalid spec: {one_line(format_validation_error(exc))}", file=sys.stderr)
         return 2
     except ServiceUnreachable as exc:
-        print(f"flexswim: error: {exc}", file=sys.stderr)
+        print(f"flexswim: error: {one_line(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("flexswim: interrupted", file=sys.stderr)

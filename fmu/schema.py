@@ -315,17 +315,28 @@ class Spec(_Model):
         return hashlib.sha256(f"{version}\n{self.canonical_json()}".encode()).hexdigest()
 
 
-_TAGS = {"wave", "heave_pitch", "free", "towed"}
+_UNION_TAGS = {"gait": {"wave", "heave_pitch"}, "motion": {"free", "towed"}}
+
+
+def _is_tag(loc: tuple, i: int) -> bool:
+    """Whether loc[i] is the discriminator's tag pydantic inserts after a union field ('gait', 'wave', ...),
+    not a key the input holds (an extra key named 'wave' is a key)."""
+    return i == 1 and loc[0] in _UNION_TAGS and loc[1] in _UNION_TAGS[loc[0]]
+
+
+def one_line(text: object) -> str:
+    """Text on one line: characters that are not printable (line breaks, NUL) escaped as in repr."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
 def _field_info(loc: tuple) -> object | None:
     """The pydantic FieldInfo a validation-error location points at, if it is a Spec field."""
     model: type[BaseModel] | None = Spec
     info = None
-    for part in loc:
+    for i, part in enumerate(loc):
         if not isinstance(part, str):
             return None
-        if part in _TAGS:
+        if _is_tag(loc, i):
             model = {
                 "wave": WaveGait,
                 "heave_pitch": HeavePitchGait,
@@ -369,17 +380,22 @@ def format_validation_error(exc: Exception) -> str:
     parts = []
     for err in exc.errors():
         loc = tuple(err["loc"])
-        name = ".".join(str(p) for p in loc if p not in _TAGS and not isinstance(p, int))
+        # An empty key shows as '' (not as nothing, which reads as a whole-spec check).
+        name = ".".join(
+            str(p) or "''" for i, p in enumerate(loc) if not _is_tag(loc, i) and not isinstance(p, int)
+        )
         msg = err["msg"].removeprefix("Value error, ")
         if not name:  # a whole-spec check: its message names the field itself
             parts.append(msg)
             continue
         extra = []
         value = err.get("input")
-        if isinstance(value, (int, float, str, bool)) or value is None:
+        if isinstance(value, int) and value.bit_length() > 1000:  # repr refuses ints over 4300 digits
+            extra.append(f"got an integer of {value.bit_length()} bits")
+        elif isinstance(value, (int, float, str, bool)) or value is None:
             extra.append(f"got {value!r}")
         rng = allowed_range(_field_info(loc))
         if rng:
             extra.append(f"allowed range {rng}")
         parts.append(f"{name}: {msg}" + (f" ({'; '.join(extra)})" if extra else ""))
-    return "; ".join(parts)
+    return one_line("; ".join(parts))

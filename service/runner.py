@@ -130,6 +130,7 @@ def run_case_task(
         except Exception:  # noqa: BLE001 - a figure that cannot be made leaves the result intact
             log.exception("job %s: transient figure", job_id)
         del result["simulation"]
+    result["worker"] = worker.address  # provenance: which Dask worker computed it
     return jsonable(result) | {"_figures": figures}
 
 
