@@ -90,24 +90,38 @@ def run_case_task(
     """Run one spec to steady state in a worker. Never raises: a failure, a cancellation or the time
     limit is a result. With ``figure`` the result carries the data of the transient figure under
     "_figures" (the runner moves it into the store's figure table)."""
-    from distributed import Event, get_worker
+    from distributed import Event, get_client, get_worker
 
     from fmu.steady import run
 
     worker = get_worker()
-    cancelled = Event(cancel_event_name(job_id))
+    cancel_event = Event(cancel_event_name(job_id), client=get_client())  # bound here: used in a thread
+    # Event.is_set() is a round trip to the scheduler: a watcher thread makes it, so that the
+    # computation itself only reads a local flag (and does not wait on the scheduler every 0.2 s).
+    cancelled, finished = threading.Event(), threading.Event()
+
+    def watch() -> None:
+        while not finished.wait(POLL_INTERVAL):
+            try:
+                if cancel_event.is_set():
+                    cancelled.set()
+                    return
+            except Exception:  # noqa: BLE001 - scheduler away: the runner resubmits if need be
+                pass
+
+    threading.Thread(target=watch, name=f"flexswim-cancel-{job_id}", daemon=True).start()
     t = time.perf_counter()
     last = [-math.inf]
 
     def progress(fraction: float, message: str = "") -> None:
+        if cancelled.is_set():
+            raise JobCancelled
         if time_limit is not None and time.perf_counter() - t > time_limit:
             raise TimeLimit(f"time limit of {time_limit:g} s exceeded ({message or 'starting'})")
         now = time.monotonic()
         if now - last[0] < POLL_INTERVAL:
             return
         last[0] = now
-        if cancelled.is_set():
-            raise JobCancelled
         worker.log_event(TOPIC, {"job": job_id, "case": case, "progress": fraction})
 
     try:
@@ -121,6 +135,8 @@ def run_case_task(
             "failure": f"{type(exc).__name__}: {exc}",
             "wall_time": time.perf_counter() - t,
         }
+    finally:
+        finished.set()
     figures = {}
     if figure:
         from fmu.plots import run_plot_data
