@@ -9,7 +9,6 @@ Each run uses a fresh store, so nothing is deduplicated; cases are CPU-bound sim
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
 import os
 import socket
@@ -24,10 +23,13 @@ import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from mdsection import section_main  # noqa: E402
 
 from service.devcluster import ProcessCluster  # noqa: E402
 
-HEADING = "## Scale-out on a Dask cluster of processes"
+HEADING = "### Throughput with 1 and 2 workers (bench/scaleout.py)"
 CASES = [
     {"gait": {"amplitude": 0.05 + 0.01 * i}, "numerics": {"max_periods": 40, "tolerance": 1e-12}}
     for i in range(24)
@@ -133,27 +135,5 @@ def section() -> list[str]:
     ]
 
 
-def replace_section(path: Path, lines: list[str]) -> None:
-    text = path.read_text() if path.exists() else ""
-    head, sep, rest = text.partition(HEADING)
-    tail = ""
-    if sep:
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1 :] if nxt >= 0 else ""
-    path.write_text(head.rstrip("\n") + "\n\n" + "\n".join(lines) + ("\n" + tail if tail else ""))
-
-
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--update", type=Path, help="replace the section in this Markdown file (else print it)")
-    a = p.parse_args()
-    lines = section()
-    if a.update:
-        replace_section(a.update, lines)
-        print(f"updated {a.update}")
-    print("\n".join(lines))
-    return 0
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(section_main(__doc__, HEADING, section))

@@ -9,7 +9,6 @@ accepted job is there once and ended, and the file passes SQLite's integrity che
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
 import os
 import socket
@@ -24,6 +23,9 @@ import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from mdsection import section_main  # noqa: E402
 
 from service import loadtest  # noqa: E402
 
@@ -143,29 +145,5 @@ def service_section() -> list[str]:
     return lines
 
 
-def replace_section(path: Path, lines: list[str]) -> None:
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    head, sep, rest = text.partition(HEADING)
-    tail = ""
-    if sep:
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1 :] if nxt >= 0 else ""
-    body = head.rstrip("\n") + "\n\n" + "\n".join(lines)
-    path.write_text(body + ("\n" + tail if tail else ""))
-
-
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--update", type=Path, help="replace the section in this Markdown file (else print it)")
-    a = p.parse_args()
-    lines = service_section()
-    if a.update:
-        replace_section(a.update, lines)
-        print(f"updated {a.update}")
-    else:
-        print("\n".join(lines))
-    return 0
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(section_main(__doc__, HEADING, service_section))

@@ -57,6 +57,15 @@ def _wait_progress(http, job_id: str, at_least: float, timeout: float = 30.0) ->
     raise TimeoutError(f"job {job_id} did not get to {at_least}")
 
 
+def _kill_the_worker_of_a_running_job(http, proc, spec: dict) -> tuple[str, psutil.Process]:
+    """Submit spec, wait until it runs, SIGKILL the (one) worker running it: (job id, the worker)."""
+    job = http.post("/v1/jobs", json={"kind": "simulation", "spec": spec}).json()
+    _wait_progress(http, job["id"], 0.05)
+    (worker,) = _workers(proc)
+    worker.kill()
+    return job["id"], worker
+
+
 def _reference(spec: dict) -> dict:
     return run(Spec.model_validate(spec))
 
@@ -127,12 +136,9 @@ def test_a_killed_worker_s_job_is_rerun_and_the_service_keeps_serving(tmp_path, 
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
             _wait_healthy(http, proc)
-            job = http.post("/v1/jobs", json={"kind": "simulation", "spec": long_spec}).json()
-            _wait_progress(http, job["id"], 0.05)
-            (worker,) = _workers(proc)
-            worker.kill()
+            job_id, worker = _kill_the_worker_of_a_running_job(http, proc, long_spec)
             assert http.get("/healthz").status_code == 200
-            job = _wait(http, job["id"], timeout=60)
+            job = _wait(http, job_id, timeout=60)
             assert job["status"] == "succeeded", job["error"]
             assert job["result"]["St"] == reference["St"] and job["result"]["U"] == reference["U"]
             (replacement,) = _workers(proc)  # the nanny started a new worker
@@ -152,11 +158,8 @@ def test_a_job_whose_worker_dies_beyond_the_retry_limit_fails_with_the_reason(tm
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
             _wait_healthy(http, proc)
-            job = http.post("/v1/jobs", json={"kind": "simulation", "spec": long_spec}).json()
-            _wait_progress(http, job["id"], 0.05)
-            (worker,) = _workers(proc)
-            worker.kill()
-            job = _wait(http, job["id"], timeout=30)
+            job_id, _ = _kill_the_worker_of_a_running_job(http, proc, long_spec)
+            job = _wait(http, job_id, timeout=30)
             assert job["status"] == "failed" and "KilledWorker" in job["error"], job["error"]
             assert http.get("/healthz").status_code == 200
             other = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
