@@ -81,7 +81,7 @@ def _sweep(
                 if add_worker_after is not None and not added and time.perf_counter() - t0 > add_worker_after:
                     cluster.add_worker()
                     added = True
-                time.sleep(0.1)
+                time.sleep(0.5)
     finally:
         proc.terminate()
         proc.wait(timeout=60)

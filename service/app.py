@@ -342,6 +342,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "version": __version__,
             "workers": request.app.state.runner.workers(),
             "dask": request.app.state.runner.dask_status(),
+            "store": "read-only" if request.app.state.store.read_only else "ok",
             "active_jobs": request.app.state.store.count_active(),
         }
 

@@ -32,8 +32,10 @@ from .store import JobStore
 log = logging.getLogger("flexswim.service")
 
 TOPIC = "flexswim-progress"
-# A task checks for cancellation and reports progress at most this often [s].
+# A task checks for cancellation this often [s] (in a watcher thread), and reports progress at most
+# every PROGRESS_INTERVAL (each report is a message through the scheduler and a store write).
 POLL_INTERVAL = 0.2
+PROGRESS_INTERVAL = 0.5
 # The longest a health check waits for the Dask scheduler [s].
 HEALTH_TIMEOUT = 2.0
 
@@ -119,7 +121,7 @@ def run_case_task(
         if time_limit is not None and time.perf_counter() - t > time_limit:
             raise TimeLimit(f"time limit of {time_limit:g} s exceeded ({message or 'starting'})")
         now = time.monotonic()
-        if now - last[0] < POLL_INTERVAL:
+        if now - last[0] < PROGRESS_INTERVAL:
             return
         last[0] = now
         worker.log_event(TOPIC, {"job": job_id, "case": case, "progress": fraction})
@@ -255,7 +257,11 @@ class Runner:
         self._writer.shutdown(wait=True)
 
     def recover(self) -> None:
-        """Resubmit the jobs a previous process left queued or running, within max_attempts."""
+        """Resubmit the jobs a previous process left queued or running, within max_attempts. Not on a
+        read-only store: their results could not be written; the next start on a writable one runs them."""
+        if self.store.read_only:
+            log.warning("the job store %s is read-only: serving reads, refusing writes", self.store.path)
+            return
         for job in self.store.unfinished():
             if job["status"] == "running":
                 if job["attempts"] >= self.settings.max_attempts:

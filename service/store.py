@@ -70,15 +70,37 @@ class JobStore:
     """Jobs in SQLite. Methods are thread-safe (one connection behind one lock)."""
 
     def __init__(self, path: str | Path):
+        """Open (or create) the store. An existing store that cannot be written (a read-only file
+        system) is opened read-only: reads work, every write raises sqlite3.OperationalError."""
         self.path = Path(path)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.path, check_same_thread=False, timeout=30)
-        self._db.row_factory = sqlite3.Row
-        with self._lock:
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")
-            self._db.execute("PRAGMA foreign_keys=ON")
-            self._db.executescript(_SCHEMA)
+        self.read_only = False
+        try:
+            self._db = self._open_writable()
+        except sqlite3.OperationalError:
+            if not self.path.exists():
+                raise
+            self._db = sqlite3.connect(
+                f"file:{self.path.resolve()}?mode=ro&immutable=1", uri=True, check_same_thread=False
+            )
+            self._db.row_factory = sqlite3.Row
+            self.read_only = True
+
+    def _open_writable(self) -> sqlite3.Connection:
+        db = sqlite3.connect(self.path, check_same_thread=False, timeout=30)
+        db.row_factory = sqlite3.Row
+        try:
+            with self._lock:
+                db.execute("PRAGMA journal_mode=WAL")
+                db.execute("PRAGMA synchronous=NORMAL")
+                db.execute("PRAGMA foreign_keys=ON")
+                db.executescript(_SCHEMA)
+                db.execute("CREATE TABLE IF NOT EXISTS _probe (x)")  # fails at once if it cannot write
+                db.execute("DROP TABLE _probe")
+        except sqlite3.Error:
+            db.close()
+            raise
+        return db
 
     def close(self) -> None:
         with self._lock:

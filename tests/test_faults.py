@@ -147,6 +147,7 @@ def test_a_killed_worker_s_job_is_rerun_and_the_service_keeps_serving(tmp_path, 
             assert _wait(http, other["id"])["status"] == "succeeded"
     finally:
         _stop(proc)
+    assert _integrity(tmp_path / "jobs.sqlite3") == "ok"
 
 
 def test_a_job_whose_worker_dies_beyond_the_retry_limit_fails_with_the_reason(tmp_path, long_reference):
@@ -166,6 +167,7 @@ def test_a_job_whose_worker_dies_beyond_the_retry_limit_fails_with_the_reason(tm
             assert _wait(http, other["id"], timeout=30)["status"] == "succeeded", _log(proc)[-3000:]
     finally:
         _stop(proc)
+    assert _integrity(tmp_path / "jobs.sqlite3") == "ok"
 
 
 def test_external_scheduler_stopped_and_restarted_while_jobs_wait(tmp_path, long_reference):
@@ -200,6 +202,7 @@ def test_external_scheduler_stopped_and_restarted_while_jobs_wait(tmp_path, long
                 assert http.get("/healthz").json()["workers"] == 1
         finally:
             _stop(proc)
+    assert _integrity(tmp_path / "jobs.sqlite3") == "ok"
 
 
 TESTS = Path(__file__).resolve().parent
@@ -391,6 +394,59 @@ def test_a_full_store_answers_503_and_keeps_every_accepted_job(tmp_path, small_d
             assert {http.get(f"/v1/jobs/{j}").json()["status"] for j in accepted} == {"succeeded"}
 
             assert http.get("/v1/jobs", params={"limit": 1}).json()["total"] == len(accepted)
+    finally:
+        _stop(proc)
+    assert _integrity(db) == "ok"
+
+
+def test_a_read_only_store_serves_reads_answers_503_to_writes_and_keeps_every_job(tmp_path, small_disk):
+    long_spec = {"body": {"mass": 80.0}, "numerics": LONG}
+    _remount(small_disk, "size=16m")
+    db, port = small_disk / "jobs.sqlite3", _free_port()
+    base = f"http://127.0.0.1:{port}"
+    proc = _start(db, port, log=tmp_path / "server-1.log")
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            done = _wait(
+                http,
+                http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()["id"],
+            )
+            running = http.post("/v1/jobs", json={"kind": "simulation", "spec": long_spec}).json()["id"]
+            queued = http.post(
+                "/v1/jobs",
+                json={"kind": "simulation", "spec": {"gait": {"amplitude": 0.16}, "numerics": FAST}},
+            ).json()["id"]
+            _wait_progress(http, running, 0.05)
+    finally:
+        _stop(proc)  # a clean stop: its files are closed, so the disk can be remounted read-only
+    _remount(small_disk, "ro")
+    proc = _start(db, port, log=tmp_path / "server-2.log")
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            assert http.get("/healthz").json()["store"] == "read-only"
+            assert http.get(f"/v1/jobs/{done['id']}").json()["result"] == done["result"]
+            assert http.get("/v1/jobs").json()["total"] == 3
+            for r in (
+                http.post(
+                    "/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST | {"max_periods": 7}}}
+                ),
+                http.post(f"/v1/jobs/{queued}/cancel"),
+                http.delete(f"/v1/jobs/{done['id']}"),
+            ):
+                assert r.status_code == 503 and "readonly" in r.json()["detail"], r.text
+                assert int(r.headers["retry-after"]) > 0
+    finally:
+        _stop(proc)
+    _remount(small_disk, "rw")
+    proc = _start(db, port, log=tmp_path / "server-3.log")
+    try:
+        with httpx.Client(base_url=base, timeout=10) as http:
+            _wait_healthy(http, proc)
+            assert http.get("/healthz").json()["store"] == "ok"
+            assert {_wait(http, j, timeout=60)["status"] for j in (running, queued)} == {"succeeded"}
+            assert http.get("/v1/jobs").json()["total"] == 3
     finally:
         _stop(proc)
     assert _integrity(db) == "ok"

@@ -220,12 +220,15 @@ def test_cancel_running_job_frees_the_worker(server):
     r = server.post(f"/v1/jobs/{job['id']}/cancel")
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
     assert server.post(f"/v1/jobs/{job['id']}/cancel").status_code == 409
-    # One worker: the next job can only run once the cancelled one has stopped.
+    # One worker: the next job can only start once the cancelled one has stopped.
     nxt = server.post(
         "/v1/jobs", json={"kind": "simulation", "spec": {"body": {"mass": 50.0}, "numerics": FAST}}
     )
+    started = _wait(server, nxt.json()["id"], statuses=("running", "succeeded"), timeout=20)
+    assert time.monotonic() - t0 < 2.0, "the worker was not free within 2 s of the cancel"
+    assert started["started_at"] is not None
     done = _wait(server, nxt.json()["id"], timeout=20)
-    assert done["status"] == "succeeded" and time.monotonic() - t0 < 10
+    assert done["status"] == "succeeded"
     assert server.delete(f"/v1/jobs/{job['id']}").status_code == 204
     assert server.get(f"/v1/jobs/{job['id']}").status_code == 404
 
@@ -307,6 +310,13 @@ def test_queue_full_is_503_and_a_case_over_its_time_limit_fails_with_the_reason(
             assert http.get(f"/v1/jobs/{first['id']}").json()["status"] == "failed"
     finally:
         _stop(proc)
+    from service.store import JobStore
+
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    try:
+        assert store.integrity_check() == "ok"
+    finally:
+        store.close()
 
 
 def test_hostile_bodies_get_a_clear_4xx_and_the_service_stays_healthy(server):
