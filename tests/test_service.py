@@ -308,6 +308,8 @@ def test_queue_full_is_503_and_a_case_over_its_time_limit_fails_with_the_reason(
             assert again.status_code == 202 and again.json()["deduplicated"] is False
             assert again.json()["id"] != first["id"]
             assert http.get(f"/v1/jobs/{first['id']}").json()["status"] == "failed"
+            rerun = _wait(http, again.json()["id"], timeout=20)  # every accepted job ends, with a reason
+            assert rerun["status"] == "failed" and "time limit" in rerun["error"]
     finally:
         _stop(proc)
     from service.store import JobStore
