@@ -276,6 +276,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
         settings = Settings(**{k: v for k, v in given.items() if v is not None})
     except ValidationError as exc:
         raise UsageError("; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())) from exc
+    import sqlite3
+
+    from service.store import JobStore
+
+    try:  # a store that cannot be opened is a one-line error here, not a traceback at start-up
+        JobStore(settings.db).close()
+    except sqlite3.Error as exc:
+        raise UsageError(f"--db {settings.db}: cannot open the job store ({exc})") from exc
     # One process only: the embedded cluster and the job store belong to it (no --workers, no --reload).
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
     return 0

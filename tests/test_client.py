@@ -116,6 +116,9 @@ def test_cli_errors(url, capsys):
     assert err.count("\n") == 3 and "404" in err.splitlines()[-1]
     assert main(["jobs", "--url", f"http://127.0.0.1:{_free_port()}"]) == 1
     assert "cannot reach the service" in capsys.readouterr().err
+    assert main(["serve", "--db", "/proc/no-such-dir/jobs.sqlite3", "--port", str(_free_port())]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot open the job store" in err
 
 
 def test_api_keys_are_required_and_each_key_sees_only_its_jobs(tmp_path):
