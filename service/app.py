@@ -222,6 +222,9 @@ PROBLEM_SCHEMA = {
 UNAUTHORIZED = {401: _problem_response("missing or unknown API key (only when API keys are configured)")}
 NOT_FOUND = {404: _problem_response("no such job (or not the caller's)")}
 INVALID = {422: _problem_response("invalid input; `errors` names each field")}
+UNAVAILABLE = {
+    503: _problem_response("the job store cannot be written (full or read-only disk); see Retry-After")
+}
 
 
 def openapi_document(app: FastAPI, settings: Settings) -> dict:
@@ -423,7 +426,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.post(
         "/v1/jobs/{job_id}/cancel",
-        responses={**UNAUTHORIZED, **NOT_FOUND, 409: _problem_response("the job has finished")},
+        responses={
+            **UNAUTHORIZED,
+            **NOT_FOUND,
+            409: _problem_response("the job has finished"),
+            **UNAVAILABLE,
+        },
     )
     def cancel_job(request: Request, job_id: str, who: str = Depends(owner)) -> dict:
         job = job_or_404(request, job_id, who)
@@ -435,7 +443,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.delete(
         "/v1/jobs/{job_id}",
         status_code=204,
-        responses={**UNAUTHORIZED, **NOT_FOUND, 409: _problem_response("the job is queued or running")},
+        responses={
+            **UNAUTHORIZED,
+            **NOT_FOUND,
+            409: _problem_response("the job is queued or running"),
+            **UNAVAILABLE,
+        },
     )
     def delete_job(request: Request, job_id: str, who: str = Depends(owner)) -> Response:
         job = job_or_404(request, job_id, who)
