@@ -41,9 +41,76 @@ class ServiceError(Exception):
         return list(self.problem.get("errors") or [])
 
 
+def _split(cls, doc: dict) -> dict:
+    """The keyword arguments of dataclass cls from doc: its fields, and the rest under "extra"."""
+    names = {f.name for f in fields(cls)} - {"extra"}
+    return {k: doc.get(k) for k in names if k in doc} | {
+        "extra": {k: v for k, v in doc.items() if k not in names}
+    }
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """The steady-state result of one simulation (README "Result of simulate"); other keys in extra."""
+
+    St: float | None
+    Re: float | None
+    Sw: float | None
+    A_star: float | None
+    U: float | None
+    thrust: float | None
+    drag: float | None
+    periods: int | None
+    converged: bool
+    residual: float | None = None
+    failure: str | None = None
+    spec: dict = field(default_factory=dict, repr=False)
+    version: str | None = None
+    study: str | None = None
+    extra: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> CaseResult:
+        return cls(
+            **(
+                {f: None for f in ("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods")}
+                | {"converged": False}
+                | _split(cls, doc)
+            )
+        )
+
+
+@dataclass(frozen=True)
+class FitValue:
+    """One fitted constant: its value, standard error and the number of cases it rests on."""
+
+    value: float | None
+    stderr: float | None = None
+    n: int | None = None
+    extra: dict = field(default_factory=dict, repr=False)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A sweep's cases and its fit (the raw fit document in ``fit``; constants by :meth:`constant`)."""
+
+    cases: list[CaseResult]
+    fit: dict
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> SweepResult:
+        return cls([CaseResult.from_dict(c) for c in doc.get("cases", [])], doc.get("fit") or {})
+
+    def constant(self, name: str) -> FitValue | None:
+        """p, k0, k1, k2, k3 or alpha_crossover as a FitValue; None where the sweep has no data for it."""
+        value = self.fit.get(name)
+        return FitValue(**_split(FitValue, value)) if isinstance(value, dict) else None
+
+
 @dataclass
 class Job:
-    """A job document of the service."""
+    """A job document of the service. ``result`` is the raw JSON; :attr:`simulation` and :attr:`sweep`
+    give it as typed objects."""
 
     id: str
     kind: str
@@ -72,6 +139,20 @@ class Job:
     @property
     def finished(self) -> bool:
         return self.status in FINISHED
+
+    @property
+    def simulation(self) -> CaseResult:
+        """The result of a simulation job as a CaseResult (ValueError if there is none)."""
+        if self.kind != "simulation" or self.result is None:
+            raise ValueError(f"job {self.id} ({self.kind}, {self.status}) has no simulation result")
+        return CaseResult.from_dict(self.result)
+
+    @property
+    def sweep(self) -> SweepResult:
+        """The result of a sweep job as a SweepResult (ValueError if there is none)."""
+        if self.kind != "sweep" or self.result is None:
+            raise ValueError(f"job {self.id} ({self.kind}, {self.status}) has no sweep result")
+        return SweepResult.from_dict(self.result)
 
 
 def _raise_for(r: httpx.Response) -> None:

@@ -11,7 +11,7 @@ import pytest
 from test_service import FAST, PROBLEM, _free_port, _start, _stop, _wait_healthy
 
 from clients.cli import main
-from clients.client import AsyncClient, Client, Job, ServiceError
+from clients.client import AsyncClient, CaseResult, Client, FitValue, Job, ServiceError, SweepResult
 
 TERMINAL = ("succeeded", "failed", "cancelled")
 
@@ -44,6 +44,18 @@ def test_client_submit_and_wait(url):
         assert 0.05 < done.result["St"] < 0.5 and done.result["converged"]
         assert seen and seen[-1] == (1.0, "succeeded")
         assert c.get(job.id).result["St"] == done.result["St"]
+        sim = done.simulation  # the typed result
+        assert isinstance(sim, CaseResult) and sim.St == done.result["St"] and sim.converged
+        assert sim.Re == done.result["Re"] and sim.spec["numerics"]["panels"] == 10
+        assert sim.extra["worker"].startswith("tcp://")
+        with pytest.raises(ValueError):
+            _ = done.sweep
+        assert c.figures(job.id) == ["transient"] and c.figure(job.id, "transient")[:4] == b"\x89PNG"
+        sweep = c.wait(c.submit_sweep(cases=[_spec(0.08), _spec(0.085)]).id, timeout=60)
+        assert isinstance(sweep.sweep, SweepResult) and [x.converged for x in sweep.sweep.cases] == [True] * 2
+        p = sweep.sweep.constant("p")
+        assert isinstance(p, FitValue) and p.n == 2 and p.value == sweep.result["fit"]["p"]["value"]
+        assert sweep.sweep.constant("no-such-constant") is None
         again = c.submit_simulation(_spec(0.07))
         assert again.id == job.id and again.deduplicated is True
         assert job.id in [j.id for j in c.list(status="succeeded", limit=500)]
