@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import datetime as dt
 import os
-import socket
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -27,7 +25,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from mdsection import section_main  # noqa: E402
 
-from service.devcluster import ProcessCluster  # noqa: E402
+from service.devcluster import ProcessCluster, free_port, start_service, wait_healthy  # noqa: E402
 
 HEADING = "### Throughput with 1 and 2 workers (bench/scaleout.py)"
 CASES = [
@@ -36,41 +34,15 @@ CASES = [
 ]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _sweep(
     address: str, tmp: Path, add_worker_after: float | None = None, cluster=None
 ) -> tuple[float, dict]:
     """Submit the sweep to a fresh service on ``address``; (seconds to succeeded, result)."""
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")} | {
-        "FLEXSWIM_SCHEDULER": address
-    }
-    db = tmp / f"jobs-{port}.sqlite3"
-    with open(f"{db}.log", "ab") as log:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "clients.cli", "serve", "--port", str(port), "--db", str(db)],
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            env=env,
-            cwd=ROOT,
-        )
+    port = free_port()
+    proc = start_service(tmp / f"jobs-{port}.sqlite3", port, env={"FLEXSWIM_SCHEDULER": address}, cwd=ROOT)
     try:
+        wait_healthy(f"http://127.0.0.1:{port}", proc)
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as http:
-            t = time.monotonic()
-            while True:
-                try:
-                    if http.get("/healthz").status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if time.monotonic() - t > 60:
-                    raise RuntimeError("the service did not start")
-                time.sleep(0.1)
             t0 = time.perf_counter()
             job = http.post("/v1/jobs", json={"kind": "sweep", "cases": CASES}).json()
             added = False

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import datetime as dt
 import os
-import socket
 import sqlite3
 import subprocess
 import sys
@@ -28,37 +27,16 @@ sys.path.insert(0, str(ROOT / "bench"))
 from mdsection import section_main  # noqa: E402
 
 from service import loadtest  # noqa: E402
+from service.devcluster import free_port, start_service, wait_healthy  # noqa: E402
 
 HEADING = "## REST service (loopback)"
 SWEEP_CASES = 16
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _serve(db: Path, port: int) -> subprocess.Popen:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")} | {
-        "FLEXSWIM_MAX_QUEUED": "5000"
-    }
-    cmd = [sys.executable, "-m", "clients.cli", "serve", "--port", str(port), "--db", str(db)]
-    log = open(f"{db}.log", "ab")  # noqa: SIM115 - the server owns it
-    try:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
-    finally:
-        log.close()
-    t = time.monotonic()
-    with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=5) as http:
-        while time.monotonic() - t < 60:
-            try:
-                if http.get("/healthz").status_code == 200:
-                    return proc
-            except httpx.TransportError:
-                time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError(f"the server did not start; see {db}.log")
+    proc = start_service(db, port, env={"FLEXSWIM_MAX_QUEUED": "5000"}, cwd=ROOT)
+    wait_healthy(f"http://127.0.0.1:{port}", proc)
+    return proc
 
 
 def _store_counts(db: Path) -> tuple[dict[str, int], str]:
@@ -79,7 +57,7 @@ def _row(label: str, t: dict) -> str:
 def service_section() -> list[str]:
     with tempfile.TemporaryDirectory(prefix="flexswim-bench-") as tmp:
         db = Path(tmp) / "jobs.sqlite3"
-        port = _free_port()
+        port = free_port()
         url = f"http://127.0.0.1:{port}"
         proc = _serve(db, port)
         try:

@@ -1,6 +1,7 @@
-"""A Dask cluster of separate processes on loopback: one `dask scheduler` and any number of `dask worker`
-processes (one thread each), started and stopped at will. For the fault tests and the scale-out
-benchmark, and for trying `flexswim serve --scheduler` on one machine:
+"""Processes on loopback for the tests, the benchmarks and trying things on one machine: `flexswim serve`
+as a child process (:func:`start_service`, :func:`wait_healthy`), and a Dask cluster of separate
+processes, one `dask scheduler` and any number of `dask worker` processes (one thread each), started
+and stopped at will (:class:`ProcessCluster`), e.g. to try `flexswim serve --scheduler`:
 
     with ProcessCluster(workers=2) as cluster:
         ...  # flexswim serve --scheduler cluster.address
@@ -19,10 +20,67 @@ import time
 from pathlib import Path
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def start_service(
+    db: str | Path,
+    port: int,
+    env: dict | None = None,
+    log: str | Path | None = None,
+    workers: int | None = None,
+    cwd: str | Path | None = None,
+) -> subprocess.Popen:
+    """`flexswim serve` on 127.0.0.1:port with the store ``db``, as a child process.
+
+    Its settings are the defaults plus ``env`` (FLEXSWIM_* variables of this environment are dropped);
+    its output goes to the file ``log`` (default: beside the store), never to a pipe, which nobody
+    reads and which blocks the server once 64 kB of access log fill it. ``proc.log_path`` names it.
+    """
+    cmd = [sys.executable, "-m", "clients.cli", "serve", "--port", str(port), "--db", str(db)]
+    if workers is not None:
+        cmd += ["--workers", str(workers)]
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
+    log_path = str(log or f"{db}.log")
+    out = open(log_path, "ab")  # noqa: SIM115 - the child process owns it from here
+    try:
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=clean | (env or {}), cwd=cwd)
+    finally:
+        out.close()
+    proc.log_path = log_path
+    return proc
+
+
+def service_log(proc: subprocess.Popen) -> str:
+    """What a service started by :func:`start_service` has written so far."""
+    try:
+        with open(proc.log_path, encoding="utf-8", errors="replace") as f:
+            return f.read()
+    except OSError:
+        return ""
+
+
+def wait_healthy(base_url: str, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Wait until GET /healthz answers 200; RuntimeError (with the log's tail) if the server exits,
+    TimeoutError after ``timeout`` s."""
+    import httpx
+
+    t0 = time.monotonic()
+    with httpx.Client(base_url=base_url, timeout=5) as http:
+        while time.monotonic() - t0 < timeout:
+            if proc.poll() is not None:
+                raise RuntimeError(f"server exited: {service_log(proc)[-2000:]}")
+            try:
+                if http.get("/healthz").status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.1)
+    raise TimeoutError(f"no /healthz 200 from {base_url} within {timeout} s")
 
 
 def _dask() -> str:
@@ -36,7 +94,7 @@ class ProcessCluster:
     """Scheduler and workers as child processes; the scheduler keeps its port across restarts."""
 
     def __init__(self, workers: int = 1, port: int | None = None, log_dir: str | Path | None = None):
-        self.port = port or _free_port()
+        self.port = port or free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         self.log_dir = Path(log_dir) if log_dir else None
         self.scheduler: subprocess.Popen | None = None

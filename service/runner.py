@@ -172,6 +172,7 @@ class _Running:
     progress: dict[int, float] = field(default_factory=dict)
     lost: set[int] = field(default_factory=set)  # cases whose tasks the scheduler lost
     resubmits: int = 0
+    outcome: tuple | None = None  # (status, result, error, figures) once computed
 
 
 class Runner:
@@ -403,21 +404,30 @@ class Runner:
         self._write_finished(job_id, state)
 
     def _write_finished(self, job_id: str, state: _Running) -> None:
-        """Fit (for a sweep) and write a finished job. If the store cannot be written (a full or
-        read-only disk), the job is kept in memory and written again every second until it can."""
-        try:
-            self.store.mark_running(job_id)  # a job may finish before its first progress event arrives
+        """Write a finished job, its outcome computed once (a sweep fitted and drawn). If the store
+        cannot be written (a full or read-only disk), the job is kept in memory and written again every
+        second until it can."""
+        if state.outcome is None:
             try:
-                self._finish(job_id, state)
-            except sqlite3.Error:
-                raise
+                state.outcome = self._outcome(job_id, state)
             except Exception as exc:  # noqa: BLE001 - a bug in the fit must not leave the job running
                 log.exception("job %s", job_id)
-                self.store.finish(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
+                state.outcome = ("failed", None, f"{type(exc).__name__}: {exc}", {})
+        status, result, error, figures = state.outcome
+        try:
+            self.store.mark_running(job_id)  # a job may finish before its first progress event arrives
+            self.store.finish(job_id, status, result=result, error=error, figures=figures)
         except sqlite3.Error as exc:
             log.error("job %s: the store cannot be written (%s); retrying", job_id, exc)
             with self._lock:
                 self._unwritten[job_id] = state
+            return
+        try:
+            from distributed import Event
+
+            Event(cancel_event_name(job_id), client=self.client).clear()
+        except Exception:  # noqa: BLE001 - only tidying the scheduler
+            pass
 
     def _retry_unwritten(self) -> None:
         with self._lock:
@@ -426,38 +436,29 @@ class Runner:
         for job_id, state in todo:
             self._write_finished(job_id, state)
 
-    def _finish(self, job_id: str, state: _Running) -> None:
-        from distributed import Event
-
+    def _outcome(self, job_id: str, state: _Running) -> tuple[str, dict | None, str | None, dict]:
+        """(status, result, error, figures) of a job whose cases are all back."""
         if state.kind == "simulation":
             res = dict(state.results[0])
             figures = res.pop("_figures", None) or {}
             if res.get("St") is None and res.get("failure"):
-                self.store.finish(job_id, "failed", result=jsonable(res), error=res["failure"])
-            else:
-                self.store.finish(job_id, "succeeded", result=jsonable(res), figures=figures)
-        else:
-            from fmu.sweep import classify
+                return "failed", jsonable(res), res["failure"], {}
+            return "succeeded", jsonable(res), None, figures
+        from fmu.sweep import classify
 
-            cases = []
-            for i, case in enumerate(state.cases):
-                spec = Spec.model_validate(case["spec"])
-                res = dict(state.results[i])
-                res.pop("_figures", None)
-                res.setdefault("spec", case["spec"])
-                res["study"] = case.get("study") or classify(spec)
-                res["hash"] = spec.content_hash(__version__)
-                cases.append(res)
-            fit = self.fit(cases)
-            try:
-                figures = sweep_figure_bytes(cases, fit)
-            except Exception:  # noqa: BLE001 - the numbers matter more than the pictures
-                log.exception("job %s: sweep figures", job_id)
-                figures = {}
-            self.store.finish(
-                job_id, "succeeded", result=jsonable({"cases": cases, "fit": fit}), figures=figures
-            )
+        cases = []
+        for i, case in enumerate(state.cases):
+            spec = Spec.model_validate(case["spec"])
+            res = dict(state.results[i])
+            res.pop("_figures", None)
+            res.setdefault("spec", case["spec"])
+            res["study"] = case.get("study") or classify(spec)
+            res["hash"] = spec.content_hash(__version__)
+            cases.append(res)
+        fit = self.fit(cases)
         try:
-            Event(cancel_event_name(job_id), client=self.client).clear()
-        except Exception:  # noqa: BLE001 - only tidying the scheduler
-            pass
+            figures = sweep_figure_bytes(cases, fit)
+        except Exception:  # noqa: BLE001 - the numbers matter more than the pictures
+            log.exception("job %s: sweep figures", job_id)
+            figures = {}
+        return "succeeded", jsonable({"cases": cases, "fit": fit}), None, figures

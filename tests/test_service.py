@@ -4,14 +4,13 @@ temporary job store; small, coarse numerics so every job takes about a second.""
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
-import sys
 import time
 
 import httpx
 import pytest
+
+from service.devcluster import free_port, service_log, start_service, wait_healthy
 
 FAST = {"panels": 10, "steps_per_period": 20, "max_periods": 20, "tolerance": 1e-2}
 # Steady state cannot be reached at this tolerance: the run goes on until it is cancelled.
@@ -20,61 +19,18 @@ PROBLEM = "application/problem+json"
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+_free_port = free_port
+_log = service_log
 
 
 def _start(db, port: int, env: dict | None = None, log=None) -> subprocess.Popen:
     """`flexswim serve` with one worker; env: extra FLEXSWIM_*/DASK_* settings for this server only;
     its output goes to ``log`` (default: beside the store)."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "clients.cli",
-        "serve",
-        "--port",
-        str(port),
-        "--db",
-        str(db),
-        "--workers",
-        "1",
-    ]
-    clean = {k: v for k, v in os.environ.items() if not k.startswith("FLEXSWIM_")}
-    # The server's log goes to a file beside the store: a pipe nobody reads fills up (64 kB of access
-    # log) and then blocks the server.
-    log_path = str(log or f"{db}.log")
-    out = open(log_path, "ab")  # noqa: SIM115 - the child process owns it from here
-    try:
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=clean | (env or {}))
-    finally:
-        out.close()
-    proc.log_path = log_path
-    return proc
-
-
-def _log(proc: subprocess.Popen) -> str:
-    """What the server has written so far (its log file)."""
-    try:
-        with open(proc.log_path, encoding="utf-8", errors="replace") as f:
-            return f.read()
-    except OSError:
-        return ""
+    return start_service(db, port, env=env, log=log, workers=1)
 
 
 def _wait_healthy(http: httpx.Client, proc: subprocess.Popen, timeout: float = 30.0) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if proc.poll() is not None:
-            raise RuntimeError(f"server exited: {_log(proc)[-2000:]}")
-        try:
-            if http.get("/healthz").status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        time.sleep(0.1)
-    raise TimeoutError("no /healthz 200")
+    wait_healthy(str(http.base_url), proc, timeout)
 
 
 def _stop(proc: subprocess.Popen) -> None:
