@@ -12,6 +12,7 @@ import json
 import re
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import IO, Any
 
@@ -295,9 +296,13 @@ def cmd_fmu_build(args: argparse.Namespace) -> int:
     try:
         from flexswim.fmu.fmi.build import build_fmu
 
-        path = build_fmu(args.output, fmi=args.fmi)
+        with warnings.catch_warnings(record=True) as caught:  # a build warning is one plain line
+            warnings.simplefilter("always")
+            path = build_fmu(args.output, fmi=args.fmi)
     except ImportError as exc:  # pythonfmu / pythonfmu3 are optional dependencies
         raise UsageError(f"building an FMU needs the 'fmu' extra (pip install flexswim[fmu]): {exc}") from exc
+    for w in caught:
+        print(f"flexswim: warning: {w.message}", file=sys.stderr)
     print(f"flexswim: wrote {path}", file=sys.stderr)
     return 0
 

@@ -11,13 +11,26 @@ process (FLEXSWIM_FMU_STABLE_COPY=0 in the host's environment turns the copy off
 The host's Python needs numpy, scipy, numba, pydantic and pythonfmu (FMI 2.0) or pythonfmu3 (FMI
 3.0). The studies (sweeps, fits, figures) are not bundled. Builds are not reproducible: pythonfmu
 writes a fresh GUID and date each time.
+
+FMI 2.0 status front (``status_shim.c``): pythonfmu 0.7's wrapper reports every refusal as
+fmi2Fatal and sends error messages to the host only under debug logging. The build compiles a
+small C library with the machine's compiler (``$CC``, else ``cc``) and makes it the FMU's Linux
+binary, with pythonfmu's wrapper beside it as ``Swimmer.pythonfmu.so``: a refusal is then
+fmi2Error with its reason logged whatever the host's debug-logging setting. Without a working
+compiler the build warns and ships pythonfmu's binary alone (refusals stay fmi2Fatal, reasons
+still go to stderr).
 """
 
 from __future__ import annotations
 
+import os
+import shlex
 import shutil
+import subprocess
 import sys
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
 
 from flexswim.fmu import model
@@ -77,5 +90,48 @@ def build_fmu(out: str | Path = ".", fmi: int = 2) -> Path:
         for name in set(sys.modules) - before:
             if name.startswith(("flexswim_swimmer_fmu", "flexswim_swimmer_core")):
                 del sys.modules[name]
+        if fmi == 2:
+            _front_with_status_shim(Path(path), Path(tmp))
         shutil.move(path, out)
     return out
+
+
+SHIM_SOURCE = "status_shim.c"
+LINUX_BINARY = f"binaries/linux64/{MODEL_NAME}.so"
+WRAPPER_BINARY = f"binaries/linux64/{MODEL_NAME}.pythonfmu.so"  # the name status_shim.c loads
+
+
+def compile_status_shim(dest: Path) -> Path:
+    """Compile status_shim.c into ``dest`` (a shared library); CalledProcessError/OSError on failure."""
+    source = Path(__file__).resolve().parent / SHIM_SOURCE
+    compiler = shlex.split(os.environ.get("CC") or "cc")
+    cmd = [*compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(dest), str(source), "-ldl"]
+    subprocess.run(cmd + ["-lpthread"], check=True, capture_output=True, text=True)
+    return dest
+
+
+def _front_with_status_shim(fmu: Path, tmp: Path) -> None:
+    # Rewrite the FMU: pythonfmu's Linux binary moves to WRAPPER_BINARY, the compiled shim takes its name.
+    try:
+        shim = compile_status_shim(tmp / "shim.so")
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", None) or exc
+        warnings.warn(
+            f"the FMU's status front (fmu/fmi/{SHIM_SOURCE}) did not compile ({str(detail).strip()[:300]}); "
+            "the FMU ships pythonfmu's binary alone: refusals are fmi2Fatal and their reasons reach the "
+            "host's log only under debug logging (they still go to stderr)",
+            stacklevel=3,
+        )
+        return
+    with zipfile.ZipFile(fmu) as src:
+        if LINUX_BINARY not in src.namelist():
+            return  # no Linux binary to front (a platform this pythonfmu wheel does not carry)
+    rewritten = fmu.with_suffix(".shimmed")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == LINUX_BINARY:
+                item.filename = WRAPPER_BINARY
+            dst.writestr(item, data)
+        dst.write(shim, LINUX_BINARY)
+    rewritten.replace(fmu)

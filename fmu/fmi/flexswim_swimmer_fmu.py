@@ -16,9 +16,11 @@ fixed parameters ``length``, ``mass``, ``density``, ``viscosity``, ``epsilon``, 
 Sw = 2 pi f A L / nu; ``residual`` and ``steady`` (0/1).
 
 Errors: an invalid parameter, an invalid input, a numerical failure or a fixed parameter set after
-initialisation fails the call (fmi2Fatal: the only error pythonfmu 0.7 can return) with the reason
-in the log and on stderr; the host survives (see ``swimmer_core.guard_entry``). An unexpected
-exception is reported the same way, as an internal error naming the call.
+initialisation fails the call with fmi2Error and the reason in the log (status error, whatever the
+host's debug-logging setting) and on stderr; the instance stays usable and the host survives (see
+``swimmer_core.guard_entry``). An unexpected exception is reported the same way, as an internal
+error naming the call. pythonfmu 0.7 itself can only return fmi2Fatal for a Python exception; the
+FMU's binary is a status front over it (``status_shim.c``, compiled by ``build.build_fmu``).
 The FMU state (get/set and serialize) holds the whole Simulation, so a restored FMU replays exactly.
 """
 
@@ -115,6 +117,7 @@ class Swimmer(Fmi2Slave):
     description = "Self-propelled flexible swimmer: 2D unsteady panel method with a free vortex wake"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.25)
     ERROR = Fmi2Status.error
+    OK = Fmi2Status.ok
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
@@ -156,7 +159,7 @@ class Swimmer(Fmi2Slave):
         root.insert(position, units)
         return root
 
-    # Every FMI entry point is guarded (SwimmerLogic): a refusal is logged, fmi2Fatal, host survives.
+    # Every FMI entry point is guarded (SwimmerLogic): a refusal is logged, fmi2Error, host survives.
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         self._refuse_fixed(vrs)
         super().set_real(vrs, values)

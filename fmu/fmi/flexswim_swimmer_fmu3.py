@@ -88,6 +88,7 @@ class Swimmer(core.SwimmerLogic, Fmi3Slave):
     """Self-propelled (or towed) flexible swimmer, 2D unsteady panel method."""
 
     ERROR = Fmi3Status.error
+    OK = Fmi3Status.ok
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)

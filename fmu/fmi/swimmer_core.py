@@ -211,7 +211,8 @@ def guard_entry(method):
     the model core did not expect) is logged here as an internal error naming the call. Either way
     the references pythonfmu will release once too often are added (once per exception, however
     many guarded calls it passes through) and the exception goes on to pythonfmu, which makes the
-    call fail with a fatal status.
+    call fail with a fatal status. In the FMI 2.0 FMU the status front (status_shim.c) turns that
+    into fmi2Error, since an error was logged and the instance is intact.
     """
 
     @functools.wraps(method)
@@ -282,11 +283,12 @@ def window_mean(t: np.ndarray, v: np.ndarray, a: float, b: float) -> float:
 class SwimmerLogic:
     """Co-simulation logic of the swimmer; mixed into a pythonfmu slave (FMI 2.0 or 3.0).
 
-    The slave provides ``log``, ``instance_name``, ``ERROR`` (its error status) and the variable
-    attributes (inputs, parameters, outputs, named as in INPUTS, PARAMETERS and OUTPUTS).
+    The slave provides ``log``, ``instance_name``, ``ERROR`` and ``OK`` (its statuses) and the
+    variable attributes (inputs, parameters, outputs, named as in INPUTS, PARAMETERS and OUTPUTS).
     """
 
     ERROR: Any = None
+    OK: Any = None
 
     def init_values(self) -> None:
         """Every variable's start value, and the hidden state (before any variable is registered)."""
@@ -405,6 +407,12 @@ class SwimmerLogic:
         self.targets = {k: getattr(self, k) for k in INPUTS}
         self.t_comm, self.initialized = 0.0, True
         self._update_outputs()
+        # Status ok: the host sees it only with debug logging on.
+        self.log(
+            f"initialised: {self.panels} panels, solver step dt = {self.sim.dt:.6g} s "
+            f"({self.steps_per_period} per beat period), motion {self.motion}",
+            self.OK,
+        )
 
     @staticmethod
     def _names(message: str) -> str:

@@ -111,7 +111,9 @@ def test_invalid_parameter_raises_and_the_host_survives(fmu_path, tmp_path):
         [sys.executable, str(script), str(fmu_path)], capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0, done.stdout + done.stderr[-2000:]
-    assert "refused: fmi2ExitInitializationMode failed with status 4" in done.stdout
+    assert "refused: fmi2ExitInitializationMode failed with status 3 (error)" in done.stdout
+    # fmpy's default logger prints the reason (status error) just before it raises.
+    assert "[ERROR] invalid parameter: panels" in done.stdout
     # The reason reaches the console without debug logging (stderr), naming variable and range.
     assert "invalid parameter: panels" in done.stderr and "4 <= value <= 400" in done.stderr
     assert "second run to 0.5" in done.stdout
@@ -128,7 +130,7 @@ def test_rejected_input_raises_from_simulate_fmu(fmu_path, capfd):
     signal = np.array(
         [(0.0, 0.2), (0.5, 0.2), (0.5, 0.7), (1.0, 0.7)], dtype=[("time", float), ("amplitude", float)]
     )
-    with pytest.raises(FMICallException, match="fmi2DoStep failed with status 4"):
+    with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 3 \(error\)"):
         simulate_fmu(str(fmu_path), stop_time=1.0, output_interval=0.25, input=signal, start_values=NUMERICS)
     assert "input rejected: amplitude = 0.7 m gives A* = amplitude/length = 0.7" in capfd.readouterr().err
 
@@ -142,7 +144,8 @@ def test_fixed_parameters_are_frozen_and_Sw_is_exact_in_initialisation(fmu_path)
         assert slave.step(0.1) == 0
         with pytest.raises(FMICallException) as refused:
             slave.set("length", 3.0)
-        assert refused.value.status == 4
+        assert refused.value.status == 3  # fmi2Error: the instance stays usable
+        assert slave.step(0.1) == 0
         assert any("length: fixed parameters cannot change" in m for _, m in slave.messages)
     finally:
         slave.close()

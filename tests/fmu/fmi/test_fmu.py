@@ -50,7 +50,7 @@ def fmu_path(tmp_path_factory):
 class Slave:
     """A manual FMU2Slave step loop with the FMU's log collected in ``messages``."""
 
-    def __init__(self, path, values=None, start_time=0.0):
+    def __init__(self, path, values=None, start_time=0.0, logging_on=True):
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
@@ -70,7 +70,7 @@ class Slave:
         self.fmu = FMU2Slave(
             guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier="Swimmer", instanceName="swimmer"
         )
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self.fmu.setupExperiment(startTime=start_time)
         self.fmu.enterInitializationMode()
         for name, value in {**SMALL, **(values or {})}.items():
@@ -94,7 +94,7 @@ class Slave:
         return dict(zip(OUTPUTS, self.fmu.getReal([self.vr[n] for n in OUTPUTS]), strict=True))
 
     def step(self, h):
-        """fmi2DoStep's status (0 ok, 4 fatal: a refused step); the time moves on only if completed."""
+        """fmi2DoStep's status (0 ok, 3 error: a refused step); the time moves on only if completed."""
         try:
             self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
         except FMICallException as exc:
@@ -242,16 +242,56 @@ def test_mean_speed_does_not_depend_on_the_communication_step(fmu_path):
         assert U == pytest.approx(ref, rel=0.005), (n, speeds)
 
 
-def test_invalid_parameter_is_refused_at_initialisation_with_its_name(fmu_path):
-    slave = Slave(fmu_path, {"panels": 3})
+@pytest.mark.parametrize("logging_on", [True, False], ids=["debug-logging", "no-debug-logging"])
+def test_invalid_parameter_is_refused_at_initialisation_with_its_name(fmu_path, logging_on):
+    """fmi2Error with the reason logged, with or without debug logging (the status front, build.py).
+
+    pythonfmu's own binary returned fmi2Fatal and sent the reason to the logger only under debug
+    logging; its generic "Fatal py exception" line is no longer passed on.
+    """
+    slave = Slave(fmu_path, {"panels": 3}, logging_on=logging_on)
     try:
         with pytest.raises(FMICallException) as refused:
             slave.init()
-        assert refused.value.status == 4  # pythonfmu 0.7 reports every refusal as fmi2Fatal
-        errors = [m for status, m in slave.messages if status == 3]  # the reason, as fmi2Error
+        assert refused.value.status == 3  # fmi2Error
+        errors = [m for status, m in slave.messages if status == 3]
         assert any("invalid parameter" in m and "panels" in m and "numerics." not in m for m in errors)
+        assert not [m for status, m in slave.messages if status == 4]
     finally:
         slave.close()
+
+
+def test_the_fmu_binary_is_the_status_front_over_pythonfmu(fmu_path):
+    with zipfile.ZipFile(fmu_path) as z:
+        names = set(z.namelist())
+    assert {"binaries/linux64/Swimmer.so", "binaries/linux64/Swimmer.pythonfmu.so"} <= names
+
+
+def test_without_a_compiler_the_build_warns_and_ships_pythonfmus_binary(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.warns(UserWarning, match="status front .* did not compile"):
+        path = build_fmu(tmp_path / "Swimmer.fmu")
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+    assert "binaries/linux64/Swimmer.so" in names and "binaries/linux64/Swimmer.pythonfmu.so" not in names
+
+
+def test_debug_messages_follow_the_hosts_logging_setting(fmu_path):
+    """Status ok messages (the slave's debug log, category logAll) reach the host only when it turned
+    logging on, and only for the categories it named in fmi2SetDebugLogging (none named: all)."""
+    cases = {"off": (False, None), "on": (True, None), "other category": (True, ["logStatusError"]),
+             "its category": (True, ["logAll"])}  # fmt: skip
+    seen = {}
+    for label, (on, categories) in cases.items():
+        slave = Slave(fmu_path, logging_on=False)
+        try:
+            if categories is not None or on:
+                slave.fmu.setDebugLogging(on, categories or [])
+            slave.init()
+            seen[label] = any(status == 0 and m.startswith("initialised: ") for status, m in slave.messages)
+        finally:
+            slave.close()
+    assert seen == {"off": False, "on": True, "other category": False, "its category": True}
 
 
 def test_invalid_motion_mode_is_refused(fmu_path):
@@ -281,7 +321,7 @@ def test_invalid_input_fails_the_step_with_a_reason(fmu_path):
         assert slave.step(0.1) == 0
         slave.set("amplitude", 0.9)  # A* = 0.9 > 0.5
         x = slave.outputs()["x"]
-        assert slave.step(0.1) == 4  # refused, loudly
+        assert slave.step(0.1) == 3  # refused (fmi2Error), loudly
         assert slave.outputs()["x"] == x
         assert any("input rejected" in m and "amplitude" in m for _, m in slave.messages)
     finally:
@@ -301,7 +341,7 @@ def test_numerical_failure_fails_the_step_with_a_reason(fmu_path, monkeypatch):
     try:
         assert slave.step(0.1) == 0
         monkeypatch.setattr(bundled.Simulation, "step", fail)
-        assert slave.step(0.1) == 4
+        assert slave.step(0.1) == 3
         assert any("failed: non-finite flow solution (injected)" in m for _, m in slave.messages)
     finally:
         slave.close()
@@ -329,7 +369,7 @@ def test_an_unexpected_exception_is_reported_and_leaves_the_host_intact(fmu_path
     try:
         monkeypatch.setattr(bundled.Simulation, "step", defect)
         for _ in range(3):  # three exceptions: one unbalanced release each without the guard
-            assert slave.step(0.1) == 4
+            assert slave.step(0.1) == 3
     finally:
         slave.close()
     assert any("internal error in do_step: KeyError: 'injected defect'" in m for _, m in slave.messages)
