@@ -159,20 +159,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     --plot and --timeseries are checked before the run (format by extension, a writable folder,
     the panel method). The result is printed (JSON or table) even when writing them fails after
-    the run: that is one line on stderr and exit code 1. The progress bar shows the work-based
-    estimate of :mod:`.progress`; the figure shades the accelerated start it recorded.
+    the run: that is one line on stderr and exit code 1. The progress bar shows the runner's
+    work-based estimate (flexswim.fmu.model.progress); the figure shades the accelerated start.
     """
 
     from flexswim.fmu.model.steady import run
 
-    from .progress import SteadyProgress
-
     spec = spec_from_args(args)
     plot_fmt, series_fmt = _simulate_outputs(args, spec)
     bar = ProgressBar()
-    progress = SteadyProgress(spec, bar)
     keep = plot_fmt is not None or series_fmt is not None
-    result = run(spec, progress=progress, accelerate=not args.cold_start, keep_simulation=keep)
+    result = run(spec, progress=bar, accelerate=not args.cold_start, keep_simulation=keep)
     bar(1.0, f"{'steady' if result['converged'] else 'stopped'} after {result.get('periods')} periods")
     bar.close()
     explain_tethered(result)

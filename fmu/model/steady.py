@@ -135,15 +135,6 @@ class _Phase:
     window = 1  # periods averaged for the result
 
 
-def _progress(k: int, max_periods: int, residual: float, tolerance: float) -> float:
-    """A progress estimate in [0, 1): the larger of the share of max_periods used and how far the
-    residual has come down towards the tolerance (on a log scale, from 1)."""
-    by_residual = 0.0
-    if 0.0 < residual < 1.0:
-        by_residual = min(math.log(residual) / math.log(tolerance), 1.0) if tolerance < 1.0 else 0.0
-    return min(max(k / max_periods, 0.99 * by_residual), 0.99)
-
-
 def _predicted_speed(spec: Spec) -> float | None:
     """The small-amplitude linear theory's steady speed (m/s) for a warm start; None where it has no
     self-propelled state (the run then starts from rest)."""
@@ -166,8 +157,8 @@ def run(
 ) -> dict:
     """Run ``spec`` to steady state; return the result document (JSON-ready).
 
-    progress: called after each period with (an estimate of the fraction done, monotone, and a
-        message); the fraction follows the residual's approach to the tolerance.
+    progress: called after each period with (an estimate of the fraction of the work done, monotone,
+        at most 0.99: :class:`.progress.WorkEstimate`, and a message).
     accelerate: for free swimmers, start at the speed small-amplitude linear theory predicts and
         with a lowered axial mass first (see module docstring); False: a cold start from rest.
     initial_speed: forward speed at t = 0 (m/s; default: the prediction when accelerating, else 0;
@@ -200,7 +191,10 @@ def run(
     failure = None
     k = 0
     fast_periods = 0  # periods of the accelerated start (0: none)
-    done = 0.0
+    if progress is not None:
+        from .progress import WorkEstimate
+
+        estimate = WorkEstimate(spec)
     try:
         while k < spec.numerics.max_periods:
             reached = sim.frozen_vortices > 0
@@ -216,9 +210,12 @@ def run(
                 phase.calm = 0  # never steady before the wake has reached its cutoff
             k += 1
             if progress is not None:
-                done = max(done, _progress(k, spec.numerics.max_periods, phase.residual, phase.tolerance))
-                label = "fast start, " if phases[0] == "fast" else ""
-                progress(done, f"{label}period {k}: residual {phase.residual:.1e}")
+                fast = phases[0] == "fast"
+                label = "fast start, " if fast else ""
+                progress(
+                    estimate.update(k, fast, phase.residual),
+                    f"{label}period {k}: residual {phase.residual:.1e}",
+                )
             # The statistical judgement needs 2 x NOISE_WINDOW periods of its own: by then a wake that
             # moves at all has reached its cutoff; a very slow swimmer's may not have (see above).
             stop, noise = phase.stationary() if not phase.steady else (False, None)

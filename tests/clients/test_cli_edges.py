@@ -1,8 +1,8 @@
 """The command line's rough edges: bad output paths and formats are refused before any run (one line,
 exit code 2, no traceback), a result survives a failed figure, sweep-file errors name the key or
 the case, a result document works as --spec, `jobs` has a header, the table has units, a tethered
-swimmer is reported as a thrust, figures follow their extension and mark the accelerated start,
-and the progress estimate tracks the work. Runs are linear theory or stubbed, except three short
+swimmer is reported as a thrust, figures follow their extension and mark the accelerated start
+(the progress estimate is the runner's: tests/fmu/model/test_progress.py). Runs are linear theory or stubbed, except three short
 panel runs (10 panels, T/16)."""
 
 from __future__ import annotations
@@ -10,13 +10,11 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import math
 
 import matplotlib
 import pytest
 from flexswim.clients import client as client_module
 from flexswim.clients.cli import local, main
-from flexswim.clients.cli.progress import SteadyProgress
 from flexswim.fmu.model import steady
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.studies import plots, sweep
@@ -303,31 +301,3 @@ def test_the_cli_figure_shades_where_the_fast_start_ended(monkeypatch, tmp_path)
     assert seen["data"]["fast_start"]["end"] == pytest.approx(seen["periods"] * 1.0)  # f = 1 Hz
     rc, _, _ = cli("simulate", *PANEL, "--plot", str(tmp_path / "b.png"), "--cold-start", "--json")
     assert seen["periods"] == 0 and seen["data"]["fast_start"] is None
-
-
-# -- progress ------------------------------------------------------------------------------------------
-def test_progress_tracks_the_work_instead_of_sticking_at_99_percent():
-    # The messages of a small-amplitude run (A* = 0.02, 10 panels, T/16): a spuriously small
-    # residual in period 2, then a slow geometric approach in the fast start, 37 periods, and the
-    # true-mass phase, 5 more. The runner's own fraction was 0.99 from period 2 on.
-    messages = ["fast start, period 1: residual inf", "fast start, period 2: residual 3.6e-03"]
-    messages += [f"fast start, period {k}: residual {5.8e-2 * 0.95 ** (k - 3):.1e}" for k in range(3, 38)]
-    messages += ["period 38: residual inf", "period 39: residual 4.6e-05"]
-    messages += [f"period {k}: residual 9e-04" for k in (40, 41, 42)]
-    shown = []
-    p = SteadyProgress(Spec.model_validate({"gait": {"amplitude": 0.02}}), lambda f, m: shown.append(f))
-    for m in messages:
-        p(0.99, m)
-    assert shown == sorted(shown) and max(shown) <= 0.99
-    assert shown[1] < 0.25 and shown[9] < 0.5  # periods 2 and 10 of 42
-    assert 0.5 < shown[25] < 0.9 and shown[-1] > 0.9  # period 26; the last
-
-
-def test_progress_passes_an_unknown_message_through_and_never_goes_back():
-    shown = []
-    p = SteadyProgress(Spec(), lambda f, m: shown.append((f, m)))
-    p(0.3, "starting")
-    p(0.1, "something else")
-    assert shown == [(0.3, "starting"), (0.3, "something else")]
-    p(0.0, "period 1: residual nan")
-    assert shown[-1][0] >= 0.3 and not math.isnan(shown[-1][0])

@@ -214,15 +214,6 @@ def test_p_is_fitted_on_distinct_amplitudes():
     assert p["value"] == pytest.approx(0.85, rel=0.03)
 
 
-def test_progress_estimate_follows_the_residual():
-    from flexswim.fmu.model.steady import _progress
-
-    assert _progress(1, 500, float("inf"), 1e-3) == pytest.approx(1 / 500)
-    assert _progress(3, 500, 1e-1, 1e-3) == pytest.approx(0.99 / 3)
-    assert _progress(9, 500, 1e-3, 1e-3) == pytest.approx(0.99)
-    assert _progress(500, 500, 0.5, 1e-3) == 0.99
-
-
 def test_a_partial_spec_merges_into_every_preset_case():
     """`sweep PRESET --spec FILE` semantics: the partial spec's fields replace each case's, the rest of
     each case is kept; a bad value is a ValidationError naming the field."""

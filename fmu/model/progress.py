@@ -1,39 +1,32 @@
-"""The progress of a steady-state run, as an estimate of the work done (for simulate's progress bar).
+"""The progress of a steady-state run (:func:`.steady.run`) as an estimate of the work done.
 
-Why not the runner's own fraction. flexswim.fmu.model.steady.run reports, after each period, the
-larger of the share of ``max_periods`` used and the residual's approach to the tolerance on a log
-scale, made monotone and capped at 0.99. Two things make it sit at 99 % for most of a run: the
-residual of a phase's second period has no ratio yet (r = 0 in Aitken's estimate) and may be
-accidentally tiny, and the accelerated start judges against 10 x the tolerance; the running
-maximum then holds the bar at 0.99 through the rest of the fast start and the whole true-mass
-phase (at small amplitude, most of the run).
+What it replaces. The runner used to report, after each period, the larger of the share of
+``max_periods`` used and the residual's approach to the tolerance on a log scale, made monotone and
+capped at 0.99. Two things made it sit at 99 % for most of a run: the residual of a phase's second
+period has no ratio yet (r = 0 in Aitken's estimate) and may be accidentally tiny, and the
+accelerated start judges against FAST_TOLERANCE x the tolerance; the running maximum then held the
+fraction at 0.99 through the rest of the fast start and the whole true-mass phase (at small
+amplitude, most of the run). The CLI's bar and the service's job progress both showed it.
 
-The estimate here: fraction = k / (k + periods left), made monotone, capped at 0.99 until the run
-returns, and never below the share of ``max_periods`` used. Periods left, after period k:
+The estimate: fraction = k / (k + periods left), made monotone, capped at 0.99 (the run's end is
+1), and never below the share of ``max_periods`` used. Periods left, after period k:
 
 - in the current phase: from the geometric decay of the residual, log(r / tol) / rate, the rate
-  fitted over the last few residuals of the phase (its first two are skipped: no ratio yet), plus
-  the STEADY_PERIODS the residual must stay below the tolerance; MIN_PERIODS while no rate is known,
-  k (as if half done) while the residual does not decay;
+  fitted over the last RATE_WINDOW residuals of the phase (its first two are skipped: no ratio
+  yet), plus the STEADY_PERIODS the residual must stay below the tolerance; MIN_PERIODS while no
+  rate is known, k (as if half done) while the residual does not decay;
 - after a fast start, MIN_PERIODS more for the true-mass phase;
 - at least until the first wake vortices can have reached ``numerics.wake_cutoff`` (no steady state
   is declared before): cutoff x L x f / U periods, U the towed speed or linear theory's estimate.
-
-It reads the period number, the phase and the residual from the runner's progress message
-("[fast start, ]period K: residual R"); a message it cannot read passes the runner's fraction on.
-The proper place for this is the runner (its ``_progress``); see :class:`SteadyProgress`.
 """
 
 from __future__ import annotations
 
 import math
-import re
-from collections.abc import Callable
 
-from flexswim.fmu.model.schema import Spec
-from flexswim.fmu.model.steady import FAST_TOLERANCE, MIN_PERIODS, STEADY_PERIODS
+from .schema import Spec
+from .steady import FAST_TOLERANCE, MIN_PERIODS, STEADY_PERIODS  # steady.run imports this module late
 
-_MESSAGE = re.compile(r"(fast start, )?period (\d+): residual (\S+)")
 RATE_WINDOW = 6  # residuals the decay rate is fitted over
 
 
@@ -44,7 +37,7 @@ def wake_periods(spec: Spec) -> float | None:
     if spec.motion.type == "towed":
         U = spec.motion.speed
     else:
-        from flexswim.fmu.model.linear import linear_result
+        from .linear import linear_result
 
         try:
             U = linear_result(spec).get("U")
@@ -55,12 +48,10 @@ def wake_periods(spec: Spec) -> float | None:
     return spec.numerics.wake_cutoff * spec.body.length * spec.gait.frequency / U
 
 
-class SteadyProgress:
-    """A progress callback for steady.run that passes ``bar(fraction, message)`` the work-based
-    estimate of the module docstring."""
+class WorkEstimate:
+    """The fraction of a steady-state run done, updated after each period (module docstring)."""
 
-    def __init__(self, spec: Spec, bar: Callable[[float, str], None]):
-        self.bar = bar
+    def __init__(self, spec: Spec):
         self.max_periods = spec.numerics.max_periods
         self.tolerance = spec.numerics.tolerance
         self.wake = wake_periods(spec)
@@ -68,17 +59,9 @@ class SteadyProgress:
         self._phase: bool | None = None  # True: the fast start
         self._logs: list[float] = []  # log residuals of the current judgement, from its start
 
-    def __call__(self, fraction: float, message: str = "") -> None:
-        m = _MESSAGE.match(message)
-        try:
-            k, residual = (int(m[2]), float(m[3])) if m else (0, math.nan)
-        except ValueError:
-            m = None
-        if m is None:
-            self.fraction = min(max(self.fraction, fraction), 0.99)
-            self.bar(self.fraction, message)
-            return
-        fast = m[1] is not None
+    def update(self, k: int, fast: bool, residual: float) -> float:
+        """After period k (from 1) of the fast start (``fast``) or the true-mass phase, with the
+        judgement's residual (inf when it has just started afresh): the fraction done, in [0, 0.99]."""
         if fast != self._phase or not math.isfinite(residual):
             self._logs = []  # a new judgement: the true-mass phase, or a restart after the wake froze
             self._phase = fast
@@ -86,7 +69,7 @@ class SteadyProgress:
         left = self.periods_left(k, fast, residual)
         estimate = max(k / (k + left) if left > 0 else 0.99, k / self.max_periods)
         self.fraction = min(max(self.fraction, estimate), 0.99)
-        self.bar(self.fraction, message)
+        return self.fraction
 
     def periods_left(self, k: int, fast: bool, residual: float) -> float:
         """Estimated periods still to run after period k (see the module docstring)."""
