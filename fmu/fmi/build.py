@@ -97,8 +97,6 @@ def build_fmu(out: str | Path = ".", fmi: int = 2) -> Path:
 
 
 SHIM_SOURCE = "status_shim.c"
-LINUX_BINARY = f"binaries/linux64/{MODEL_NAME}.so"
-WRAPPER_BINARY = f"binaries/linux64/{MODEL_NAME}.pythonfmu.so"  # the name status_shim.c loads
 
 
 def compile_status_shim(dest: Path) -> Path:
@@ -110,8 +108,11 @@ def compile_status_shim(dest: Path) -> Path:
     return dest
 
 
-def _front_with_status_shim(fmu: Path, tmp: Path) -> None:
-    # Rewrite the FMU: pythonfmu's Linux binary moves to WRAPPER_BINARY, the compiled shim takes its name.
+def _front_with_status_shim(fmu: Path, tmp: Path, model_name: str = MODEL_NAME) -> None:
+    # Rewrite the FMU: pythonfmu's Linux binary NAME.so becomes NAME.pythonfmu.so (the name
+    # status_shim.c loads), the compiled shim takes its place.
+    linux_binary = f"binaries/linux64/{model_name}.so"
+    wrapper_binary = f"binaries/linux64/{model_name}.pythonfmu.so"
     try:
         shim = compile_status_shim(tmp / "shim.so")
     except (OSError, subprocess.CalledProcessError) as exc:
@@ -124,14 +125,14 @@ def _front_with_status_shim(fmu: Path, tmp: Path) -> None:
         )
         return
     with zipfile.ZipFile(fmu) as src:
-        if LINUX_BINARY not in src.namelist():
+        if linux_binary not in src.namelist():
             return  # no Linux binary to front (a platform this pythonfmu wheel does not carry)
     rewritten = fmu.with_suffix(".shimmed")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             data = src.read(item)
-            if item.filename == LINUX_BINARY:
-                item.filename = WRAPPER_BINARY
+            if item.filename == linux_binary:
+                item.filename = wrapper_binary
             dst.writestr(item, data)
-        dst.write(shim, LINUX_BINARY)
+        dst.write(shim, linux_binary)
     rewritten.replace(fmu)

@@ -14,6 +14,15 @@
  *     host whatever its debug-logging setting; status ok messages follow the host's setting and
  *     categories (fmi2SetDebugLogging), as the standard asks.
  * A fatal status with no error logged by the slave (the wrapper itself failed) stays fmi2Fatal.
+ *
+ * It also mends an exit-time defect of the wrapper (pythonfmu issue 229): the wrapper's global
+ * shared_ptr to its interpreter state is destroyed by a static destructor at exit, and then its
+ * library destructor (finalizePythonInterpreter) resets the same shared_ptr, releasing freed
+ * memory a second time; glibc then may abort ("corrupted double-linked list") after the host's
+ * work is done. This library registers an exit handler after loading the wrapper, so it runs
+ * before the wrapper's static destructors: it calls finalizePythonInterpreter first, which empties
+ * the shared_ptr; the two later releases then find it empty. This library pins itself (it is
+ * never unloaded), so the handler runs at exit only, never at a host's dlclose.
  * Built by flexswim.fmu.fmi.build with the machine's C compiler (cc, or $CC).
  */
 #define _GNU_SOURCE
@@ -77,12 +86,15 @@ typedef struct {
 
 static struct {
     void* handle;
+    void (*release_python_state)(void);
     char error[4400];
 #define SLOT(name) void* name;
     FMI2_FUNCTIONS(SLOT)
 #undef SLOT
 } wrapper;
 static pthread_once_t wrapper_once = PTHREAD_ONCE_INIT;
+
+static void release_python_state_first(void) { wrapper.release_python_state(); }
 
 static void load_wrapper(void) {
     Dl_info self;
@@ -114,6 +126,10 @@ static void load_wrapper(void) {
     }
     FMI2_FUNCTIONS(LOOKUP)
 #undef LOOKUP
+    /* The exit-time mend (see the top): pin this library, then register the handler. */
+    wrapper.release_python_state = (void (*)(void))dlsym(wrapper.handle, "finalizePythonInterpreter");
+    if (wrapper.release_python_state && dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE))
+        atexit(release_python_state_first);
 }
 
 static int wanted(const Shim* s, fmi2Status status, fmi2String category) {

@@ -82,7 +82,7 @@ def test_a_frequency_step_keeps_the_thrust_bounded(fmu_path):
 
 HOST_SCRIPT = textwrap.dedent(
     """
-    import gc, os, sys
+    import gc, sys
     from fmpy import simulate_fmu
     from fmpy.fmi1 import FMICallException
     try:
@@ -96,9 +96,8 @@ HOST_SCRIPT = textwrap.dedent(
                      start_values={"panels": 10, "steps_per_period": 20})
     gc.collect()
     print("second run to", r["time"][-1], flush=True)
-    # pythonfmu 0.7's library destructor writes into freed memory at process exit (upstream
-    # issue 229; README, FMU, known limits): the host has survived both runs; skip it.
-    os._exit(0)
+    # A normal exit: pythonfmu's exit-time release of freed memory (upstream issue 229) is mended
+    # by the FMU's status front (README, FMU, known limits).
     """
 )
 
