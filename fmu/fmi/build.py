@@ -16,7 +16,8 @@ FMI 2.0 status front (``status_shim.c``): pythonfmu 0.7's wrapper reports every 
 fmi2Fatal and sends error messages to the host only under debug logging. The build compiles a
 small C library with the machine's compiler (``$CC``, else ``cc``) and makes it the FMU's Linux
 binary, with pythonfmu's wrapper beside it as ``Swimmer.pythonfmu.so``: a refusal is then
-fmi2Error with its reason logged whatever the host's debug-logging setting. Without a working
+fmi2Error with its reason logged whatever the host's debug-logging setting, and the wrapper's
+exit-time release of freed memory (pythonfmu issue 229) is mended. Without a working
 compiler the build warns and ships pythonfmu's binary alone (refusals stay fmi2Fatal, reasons
 still go to stderr).
 """
