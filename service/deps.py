@@ -15,16 +15,21 @@ from .runner import Runner
 from .settings import Settings
 from .store import JobStore
 
+# The dependencies are coroutines: FastAPI runs a plain function dependency in its thread pool, a
+# thread hop per dependency per request that costs more than the work while the workers keep both
+# cores busy (docs/BENCHMARKS.md, REST service). None of them blocks: the job read is one indexed
+# SELECT on the store's own read connection (WAL: no writer holds it up).
 
-def get_settings(request: Request) -> Settings:
+
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_store(request: Request) -> JobStore:
+async def get_store(request: Request) -> JobStore:
     return request.app.state.store
 
 
-def get_runner(request: Request) -> Runner:
+async def get_runner(request: Request) -> Runner:
     return request.app.state.runner
 
 
@@ -47,14 +52,14 @@ def caller(request: Request, settings: Settings) -> str:
     return hashlib.sha256(token.encode()).hexdigest()[:16]
 
 
-def get_owner(request: Request, settings: SettingsDep) -> str:
+async def get_owner(request: Request, settings: SettingsDep) -> str:
     return caller(request, settings)
 
 
 OwnerDep = Annotated[str, Depends(get_owner)]
 
 
-def get_job(job_id: str, store: StoreDep, who: OwnerDep) -> dict:
+async def get_job(job_id: str, store: StoreDep, who: OwnerDep) -> dict:
     """The caller's job ``job_id`` as the store holds it; Problem 404 if there is none."""
     job = store.get(job_id, who)
     if job is None:

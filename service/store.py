@@ -99,7 +99,9 @@ def _row(row: sqlite3.Row | None) -> dict | None:
 
 
 class JobStore:
-    """Jobs in SQLite. Methods are thread-safe (one connection behind one lock)."""
+    """Jobs in SQLite. Methods are thread-safe: the writes and most reads share one connection behind
+    one lock; :meth:`get` has a read connection of its own (WAL: it never waits for a writer), so the
+    service can answer a status read on its event loop without a thread hop."""
 
     def __init__(self, path: str | Path):
         """Open (or create) the store. An existing store that cannot be written (a read-only file
@@ -118,6 +120,13 @@ class JobStore:
             )
             self._db.row_factory = sqlite3.Row
             self.read_only = True
+        self._read_lock = threading.Lock()
+        self._reader = self._db if self.read_only else self._open_reader()
+
+    def _open_reader(self) -> sqlite3.Connection:
+        db = sqlite3.connect(self.path, check_same_thread=False, timeout=30)
+        db.row_factory = sqlite3.Row
+        return db
 
     def _open_writable(self) -> sqlite3.Connection:
         db = sqlite3.connect(self.path, check_same_thread=False, timeout=30)
@@ -140,6 +149,9 @@ class JobStore:
         return db
 
     def close(self) -> None:
+        with self._read_lock:
+            if self._reader is not self._db:
+                self._reader.close()
         with self._lock:
             self._db.close()
 
@@ -149,8 +161,8 @@ class JobStore:
 
     # -- reads -------------------------------------------------------------------------------------
     def get(self, job_id: str, owner: str = "") -> dict | None:
-        with self._lock:
-            cur = self._db.execute("SELECT * FROM jobs WHERE id = ? AND owner = ?", (job_id, owner))
+        with self._read_lock:
+            cur = self._reader.execute("SELECT * FROM jobs WHERE id = ? AND owner = ?", (job_id, owner))
             return _row(cur.fetchone())
 
     def list(
@@ -391,6 +403,17 @@ class JobStore:
         return self._update(
             f"UPDATE jobs SET status = 'running', started_at = ? WHERE id = ? AND status = 'queued' {guard}",
             (_now(), job_id, *args),
+        )
+
+    def mark_progress(self, job_id: str, progress: float, server: str | None = None) -> bool:
+        """:meth:`mark_running` and :meth:`set_progress` in one write (the runner's progress events)."""
+        p = min(max(float(progress), 0.0), 1.0)
+        guard, args = ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
+        return self._update(
+            "UPDATE jobs SET started_at = CASE WHEN status = 'queued' THEN ? ELSE started_at END, "
+            "status = 'running', progress = max(progress, ?) "
+            f"WHERE id = ? AND status IN ('queued', 'running') {guard}",
+            (_now(), p, job_id, *args),
         )
 
     def requeue(self, job_id: str) -> bool:
