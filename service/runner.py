@@ -33,6 +33,7 @@ import tempfile
 import threading
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -48,6 +49,7 @@ log = logging.getLogger("flexswim.service")
 
 # The longest a health check waits for the Dask scheduler [s].
 HEALTH_TIMEOUT = 2.0
+DISPATCH_BATCH = 256  # jobs handed to Dask in one Client.map at most
 
 
 def resolve(path: str) -> Callable[..., Any]:
@@ -87,7 +89,8 @@ class _Running:
 
 
 def _stripped(result: dict) -> dict:
-    return {k: v for k, v in result.items() if k != "_figures"}
+    """A case's result without what the task passes to the runner only (keys starting with _)."""
+    return {k: v for k, v in result.items() if not k.startswith("_")}
 
 
 class Runner:
@@ -107,6 +110,12 @@ class Runner:
         self._stopped = threading.Event()  # ends the heartbeat
         self._beat: threading.Thread | None = None
         self._registered = False
+        # Jobs claimed here wait in _pending for the dispatcher thread, which hands all that have
+        # gathered to Dask in one Client.map (one scheduler update for many tasks) off the request
+        # path. None (not started, as in the runner tests): a job is handed over at once.
+        self._pending: deque[tuple[str, _Running]] = deque()
+        self._dispatch_wake = threading.Event()
+        self._dispatcher: threading.Thread | None = None
         # What runs a case and what fits a sweep (settings.task / settings.fit: faults are injected there).
         self.task = resolve(settings.task)
         self.fit = resolve(settings.fit)
@@ -125,6 +134,8 @@ class Runner:
         )
         self.client.subscribe_topic(TOPIC, self._on_event)
         threading.Thread(target=self._watchdog, name="flexswim-watchdog", daemon=True).start()
+        self._dispatcher = threading.Thread(target=self._dispatch_loop, name="flexswim-dispatch", daemon=True)
+        self._dispatcher.start()
         self.recover()
         if not self.store.read_only:
             self._beat = threading.Thread(target=self._heartbeat, name="flexswim-heartbeat", daemon=True)
@@ -219,12 +230,10 @@ class Runner:
                         self._later(self._draw_partial_figures, job_id, partial)
                     continue
                 log.warning("job %s: resubmitting %d case(s) lost with the scheduler", job_id, len(cases))
-                try:
-                    self._submit_cases(job_id, st, cases)
-                except Exception:  # noqa: BLE001 - disconnected again: try once more later
-                    with self._lock:
-                        st.lost.update(cases)
-                    self._lost.set()
+                with self._lock:
+                    for i in cases:  # a late callback of the lost future is ignored from here on
+                        st.futures.pop(i, None)
+                self._dispatch([(job_id, st)])  # disconnected again: marked lost, tried once more later
 
     def stop(self) -> None:
         """Stop the heartbeat, the client and the embedded cluster; then release this server's leases
@@ -232,6 +241,7 @@ class Runner:
         self._closing = True  # results arriving from here on are not written: the jobs get rerun
         self._stopped.set()
         self._lost.set()
+        self._dispatch_wake.set()
         if self.client is not None:
             try:
                 self.client.unsubscribe_topic(TOPIC)
@@ -312,38 +322,79 @@ class Runner:
         self._run(claimed)
 
     def _run(self, job: dict) -> None:
-        """Submit the cases of a job this server has claimed. If the scheduler cannot be reached, its
-        cases are resubmitted when it is back (as cases lost with the scheduler are)."""
+        """Submit the cases of a job this server has claimed: queued for the dispatcher thread (see
+        :meth:`_dispatch`). If the scheduler cannot be reached, its cases are resubmitted when it is
+        back (as cases lost with the scheduler are)."""
         body = job["body"]
         cases = [{"spec": body["spec"]}] if job["kind"] == "simulation" else body["cases"]
         state = _Running(job["kind"], cases)
         with self._lock:
             self._jobs[job["id"]] = state
-        try:
-            self._submit_cases(job["id"], state, range(len(cases)))
-        except Exception:  # noqa: BLE001 - disconnected: the watchdog submits them once connected
-            log.warning("job %s: the scheduler cannot be reached; submitting it once it is back", job["id"])
-            with self._lock:
-                state.lost.update(i for i in range(len(cases)) if i not in state.futures)
-            self._lost.set()
+        if self._dispatcher is None:
+            self._dispatch([(job["id"], state)])
+            return
+        self._pending.append((job["id"], state))
+        self._dispatch_wake.set()
 
-    def _submit_cases(self, job_id: str, state: _Running, indices) -> None:
-        for i in indices:
-            fut = self.client.submit(
+    def _dispatch_loop(self) -> None:
+        """The dispatcher thread: hand the jobs queued by :meth:`_run` to Dask, as many as have
+        gathered (up to DISPATCH_BATCH) at a time, until the runner stops."""
+        while not self._closing:
+            self._dispatch_wake.wait(1.0)
+            self._dispatch_wake.clear()
+            while self._pending and not self._closing:
+                batch = []
+                while self._pending and len(batch) < DISPATCH_BATCH:
+                    batch.append(self._pending.popleft())
+                try:
+                    self._dispatch(batch)
+                except Exception:  # noqa: BLE001 - the thread must live; the jobs are retried as lost
+                    log.exception("dispatching %d job(s)", len(batch))
+                    with self._lock:
+                        for _, state in batch:
+                            state.lost.update(i for i in range(len(state.cases)) if i not in state.futures)
+                    self._lost.set()
+
+    def _dispatch(self, batch: list[tuple[str, _Running]]) -> None:
+        """Submit every case of the jobs in ``batch`` that are still this runner's (a job cancelled
+        or let go while it waited is skipped) with one Client.map. If the scheduler cannot be
+        reached, the cases are marked lost: the watchdog submits them once it is back."""
+        with self._lock:
+            calls = [
+                (job_id, state, i)
+                for job_id, state in batch
+                if self._jobs.get(job_id) is state
+                for i in range(len(state.cases))
+                if i not in state.futures
+            ]
+        if not calls:
+            return
+        stamp = time.time_ns()
+        try:
+            futures = self.client.map(
                 self.task,
-                job_id,
-                i,
-                json.dumps(state.cases[i]["spec"]),
-                state.kind == "simulation",
-                self.settings.case_time_limit,
-                key=f"flexswim-{job_id}-{i}-{time.time_ns()}",
+                [job_id for job_id, _, _ in calls],
+                [i for _, _, i in calls],
+                [json.dumps(state.cases[i]["spec"]) for _, state, i in calls],
+                [state.kind == "simulation" for _, state, _ in calls],
+                [self.settings.case_time_limit] * len(calls),
+                key=[f"flexswim-{job_id}-{i}-{stamp}" for job_id, _, i in calls],
                 pure=False,
             )
+        except Exception:  # noqa: BLE001 - disconnected: the watchdog submits them once connected
+            log.warning("%d job(s): the scheduler cannot be reached; submitting once it is back", len(batch))
             with self._lock:
+                for _, state, i in calls:
+                    state.lost.add(i)
+            self._lost.set()
+            return
+        with self._lock:
+            for (_, state, i), fut in zip(calls, futures, strict=True):
                 state.futures[i] = fut
+        for (job_id, _, i), fut in zip(calls, futures, strict=True):
             # Results are written (and sweeps fitted and drawn) on the writer thread, never on the
             # Dask client's event loop.
-            fut.add_done_callback(lambda f, i=i: self._later(self._on_done, job_id, i, f))
+            fut.add_done_callback(lambda f, job_id=job_id, i=i: self._later(self._on_done, job_id, i, f))
 
     def cancel(self, job_id: str) -> bool:
         """queued/running -> cancelled; stops its tasks (False if it had finished). The cases of a
@@ -437,8 +488,7 @@ class Runner:
                 return
             state.progress[case] = fraction
             total = (len(state.results) + sum(state.progress.values())) / len(state.cases)
-        self.store.mark_running(job_id, self.server_id)
-        self.store.set_progress(job_id, min(total, 0.99), self.server_id)
+        self.store.mark_progress(job_id, min(total, 0.99), self.server_id)
 
     def _on_done(self, job_id: str, case: int, fut) -> None:
         if self._closing:
@@ -510,6 +560,8 @@ class Runner:
                 self.store.attach_partial(job_id, result, figures, server=self.server_id)
             log.info("job %s: not written (cancelled, or held by another server now)", job_id)
             return
+        if not any(r.get("_cancel_event") for r in state.results.values()):
+            return  # no task asked the scheduler about the cancel event: nothing to tidy (no round trip)
         try:
             from distributed import Event
 
@@ -527,8 +579,8 @@ class Runner:
     def _outcome(self, job_id: str, state: _Running) -> tuple[str, dict | None, str | None, dict]:
         """(status, result, error, figures) of a job whose cases are all back."""
         if state.kind == "simulation":
-            res = dict(state.results[0])
-            figures = res.pop("_figures", None) or {}
+            figures = state.results[0].get("_figures") or {}
+            res = _stripped(state.results[0])
             if res.get("St") is None and res.get("failure"):
                 return "failed", jsonable(res), res["failure"], {}
             return "succeeded", jsonable(res), None, figures

@@ -57,7 +57,9 @@ def run_case_task(
 ) -> dict:
     """Run one spec to steady state in a worker. Never raises: a failure, a cancellation or the time
     limit (wall time [s]; None: none) is a result. With ``figure`` the result carries the data of the
-    transient figure under "_figures" (the runner moves it into the store's figure table)."""
+    transient figure under "_figures" (the runner moves it into the store's figure table), and
+    "_cancel_event" says whether the scheduler was asked about the job's cancel event (a task
+    shorter than POLL_INTERVAL never asks, and leaves nothing there to tidy)."""
     from distributed import Event, get_client, get_worker
     from flexswim.fmu.studies.sweep import run_case
 
@@ -65,11 +67,12 @@ def run_case_task(
     cancel_event = Event(cancel_event_name(job_id), client=get_client())  # bound here: used in a thread
     # Event.is_set() is a round trip to the scheduler: a watcher thread makes it, so that the
     # computation itself only reads a local flag (and does not wait on the scheduler every 0.2 s).
-    cancelled, finished = threading.Event(), threading.Event()
+    cancelled, finished, polled = threading.Event(), threading.Event(), threading.Event()
 
     def watch() -> None:
         while not finished.wait(POLL_INTERVAL):
             try:
+                polled.set()  # the scheduler now holds an entry for the event: the runner tidies it
                 if cancel_event.is_set():
                     cancelled.set()
                     return
@@ -117,4 +120,4 @@ def run_case_task(
         except Exception:  # noqa: BLE001 - as for the figure
             log.exception("job %s: time series", job_id)
     result["worker"] = worker.address  # provenance: which Dask worker computed it
-    return jsonable(result) | {"_figures": figures}
+    return jsonable(result) | {"_figures": figures, "_cancel_event": polled.is_set()}

@@ -50,20 +50,22 @@ async def submit_job(
 
 def _accept(job: Job, who: str, store, runner, max_queued: int) -> tuple[dict, bool]:
     """(job, created): the live job this body names, or a new one, stored and dispatched. One
-    thread hop for the whole submission (the normalisation, the store's reads and write, the
-    dispatch), not one per step: each hop costs the event loop a wake-up while both cores compute."""
+    thread hop for the whole submission (the normalisation, the store's count and insert, the
+    hand-over to the runner's dispatcher), not one per step: each hop costs the event loop a wake-up
+    while both cores compute. The insert itself answers a body already live (INSERT OR IGNORE on
+    the live-key index), so no look-up precedes it unless the queue is full."""
     body = job.normalised()
     key = job_key(body)
-    found = store.find(key, who)
-    if found is not None:
-        return found, False
-    if store.count_active() >= max_queued:
+    if store.count_active() >= max_queued:  # a full queue still answers a job it holds
+        found = store.find(key, who)
+        if found is not None:
+            return found, False
         raise Problem(
             503,
             f"{max_queued} jobs queued or running; retry later",
             headers={"Retry-After": str(RETRY_AFTER)},
         )
-    found, created = store.create(body["kind"], body, key, who)
+    found, created = store.create(body["kind"], body, key, who)  # or the live job with this key
     if created:
         runner.submit(found)
     return found, created
@@ -88,8 +90,8 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobDocument, responses={**UNAUTHORIZED, **NOT_FOUND})
-def get_job(job: JobDep) -> JSONResponse:
-    """The job, with its result once it has ended."""
+async def get_job(job: JobDep) -> JSONResponse:
+    """The job, with its result once it has ended (answered on the event loop: no thread hop)."""
     return JSONResponse(job_document(job))
 
 

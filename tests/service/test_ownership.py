@@ -74,6 +74,26 @@ def test_of_two_servers_claiming_one_job_exactly_one_gets_it_and_one_attempt_is_
         b.close()
 
 
+def test_mark_progress_is_mark_running_and_set_progress_in_one_write(tmp_path):
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    try:
+        job = new_job(store)
+        store.claim(job["id"], "A", 30.0)
+        assert store.mark_progress(job["id"], 0.3, "B") is False  # not the holder: nothing changes
+        assert store.get(job["id"])["status"] == "queued"
+        assert store.mark_progress(job["id"], 0.3, "A")
+        first = store.get(job["id"])
+        assert first["status"] == "running" and first["progress"] == 0.3 and first["started_at"]
+        assert store.mark_progress(job["id"], 0.2, "A")  # never lowers it, keeps started_at
+        again = store.get(job["id"])
+        assert again["progress"] == 0.3 and again["started_at"] == first["started_at"]
+        store.finish(job["id"], "succeeded", result={}, server="A")
+        assert store.mark_progress(job["id"], 0.9, "A") is False  # an ended job stays as it ended
+        assert store.get(job["id"])["status"] == "succeeded"
+    finally:
+        store.close()
+
+
 def test_renew_extends_only_the_servers_own_live_leases_and_names_them(tmp_path):
     store = JobStore(tmp_path / "jobs.sqlite3")
     try:

@@ -52,6 +52,9 @@ class FakeClient:
         self.submitted.append(fut)
         return fut
 
+    def map(self, fn, job_ids, cases, spec_jsons, *args, **kwargs) -> list[FakeFuture]:
+        return [self.submit(fn, j, c, s) for j, c, s in zip(job_ids, cases, spec_jsons, strict=True)]
+
     def subscribe_topic(self, *args) -> None:
         pass
 
