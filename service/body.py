@@ -65,6 +65,13 @@ def checked_job(doc: Any, settings: Settings) -> Job:
         raise Problem(422, detail, errors=errors) from None
 
 
+# A body up to this size is validated on the event loop (a small simulation: about 70 us); a larger
+# one (a sweep validates every case: about 35 us per case) in the thread pool, so that it cannot
+# hold up the other requests. Measured: the thread hop cost more than a small body's validation
+# while the workers keep both cores busy (docs/BENCHMARKS.md, REST service).
+INLINE_VALIDATION_BYTES = 1024
+
+
 class _ReadRequest(Request):
     """A request whose body has been read and validated already: FastAPI gets the job itself."""
 
@@ -93,7 +100,10 @@ class JobBodyRoute(APIRoute):
             caller(request, settings)  # the caller first, as on every route (FastAPI reads bodies earlier)
             check_content_type(request)
             raw = await read_body(request, settings.max_body_bytes)
-            job = await run_in_threadpool(checked_job, decode_json(raw), settings)
+            if len(raw) <= INLINE_VALIDATION_BYTES:
+                job = checked_job(decode_json(raw), settings)
+            else:
+                job = await run_in_threadpool(checked_job, decode_json(raw), settings)
             return await handler(_ReadRequest(request, raw, job))
 
         return read_then_handle
