@@ -2,8 +2,8 @@
 exit code 2, no traceback), a result survives a failed figure, sweep-file errors name the key or
 the case, a result document works as --spec, `jobs` has a header, the table has units, a tethered
 swimmer is reported as a thrust, figures follow their extension and mark the accelerated start
-(the progress estimate is the runner's: tests/fmu/model/test_progress.py). Runs are linear theory or stubbed, except three short
-panel runs (10 panels, T/16)."""
+(the progress estimate is the runner's: tests/fmu/model/test_progress.py). Runs are linear theory
+or stubbed, except three short panel runs (10 panels, T/16)."""
 
 from __future__ import annotations
 

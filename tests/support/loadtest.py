@@ -11,6 +11,12 @@ httpx) and reports, per kind of request, the count, p50/p99 latency and the stat
 
 Jobs are distinct small simulations (4 panels, T/8, 2 periods: about 20 ms of work each), told apart
 by their amplitude, so none is deduplicated. ``python -m support.loadtest URL`` runs all three.
+
+Two clients: httpx's AsyncClient (the default, what a Python user would write), and ``client="raw"``
+for :func:`latency` and :func:`burst`: one keep-alive HTTP/1.1 connection per client over asyncio
+streams, which costs a tenth of httpx's CPU per request. On two shared cores the load generator
+competes with the server it measures, so the report also gives its own CPU time per request
+(``client_cpu_ms_per_request``).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import itertools
 import json
 import statistics
 import time
+import urllib.parse
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -69,6 +76,7 @@ class Tally:
 class Report:
     clients: int
     wall: float = 0.0
+    client_cpu: float = 0.0  # this process's CPU time over the phase [s]
     tallies: dict[str, Tally] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)  # ids of the jobs answered 202
 
@@ -86,17 +94,68 @@ class Report:
             "wall_s": self.wall,
             "requests": requests,
             "throughput_per_s": requests / self.wall if self.wall else float("nan"),
+            "client_cpu_ms_per_request": 1e3 * self.client_cpu / requests if requests else float("nan"),
             "accepted_jobs": len(set(self.accepted)),
             "server_errors": self.server_errors(),
             "by_kind": {k: t.summary() for k, t in self.tallies.items()},
         }
 
 
+class _RawResponse:
+    def __init__(self, status: int, body: bytes):
+        self.status_code, self._body = status, body
+
+    def json(self):
+        return json.loads(self._body)
+
+
+class RawClient:
+    """One keep-alive HTTP/1.1 connection over asyncio streams, with just what the load phases send
+    (JSON bodies, Content-Length answers): a load generator that costs little CPU per request."""
+
+    def __init__(self, url: str, headers: dict[str, str]):
+        u = urllib.parse.urlsplit(url)
+        self.host, self.port = u.hostname, u.port or 80
+        self.extra = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+
+    async def _request(self, method: str, path: str, body: bytes = b"") -> _RawResponse:
+        if self.writer is None:
+            self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+        head = f"{method} {path} HTTP/1.1\r\nHost: {self.host}\r\n{self.extra}"
+        if body:
+            head += f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n"
+        self.writer.write(head.encode() + b"\r\n" + body)
+        status = int((await self.reader.readline()).split()[1])
+        length = 0
+        while (line := await self.reader.readline()) not in (b"\r\n", b""):
+            name, _, value = line.partition(b":")
+            if name.strip().lower() == b"content-length":
+                length = int(value)
+        return _RawResponse(status, await self.reader.readexactly(length) if length else b"")
+
+    async def post(self, path: str, json: dict) -> _RawResponse:
+        return await self._request("POST", path, _dumps(json).encode())
+
+    async def get(self, path: str) -> _RawResponse:
+        return await self._request("GET", path)
+
+    async def aclose(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            await self.writer.wait_closed()
+
+
+_dumps = json.dumps
+TRANSPORT_ERRORS = (httpx.HTTPError, OSError, asyncio.IncompleteReadError, ValueError)
+
+
 async def _timed(report: Report, kind: str, call) -> httpx.Response | None:
     t = time.perf_counter()
     try:
         r = await call()
-    except httpx.HTTPError as exc:
+    except TRANSPORT_ERRORS as exc:
         report.tally(kind).errors[type(exc).__name__] += 1
         return None
     report.tally(kind).add(time.perf_counter() - t, r.status_code)
@@ -133,26 +192,31 @@ async def _listen(http: httpx.AsyncClient, report: Report, job_id: str, hold: fl
     await _timed(report, "events", call)
 
 
-def _clients(url: str, n: int, api_key: str | None) -> list[httpx.AsyncClient]:
+def _clients(url: str, n: int, api_key: str | None, client: str = "httpx") -> list:
     headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}
+    if client == "raw":
+        return [RawClient(url, headers) for _ in range(n)]
     limits = httpx.Limits(max_connections=1)  # one connection per client: n concurrent connections
     return [httpx.AsyncClient(base_url=url, timeout=60, headers=headers, limits=limits) for _ in range(n)]
 
 
-async def _run(url: str, clients: int, api_key: str | None, work) -> Report:
+async def _run(url: str, clients: int, api_key: str | None, work, client: str = "httpx") -> Report:
     report = Report(clients)
-    https = _clients(url, clients, api_key)
-    t = time.perf_counter()
+    https = _clients(url, clients, api_key, client)
+    t, cpu = time.perf_counter(), time.process_time()
     try:
         await asyncio.gather(*(work(i, http, report) for i, http in enumerate(https)))
     finally:
         report.wall = time.perf_counter() - t
+        report.client_cpu = time.process_time() - cpu
         await asyncio.gather(*(h.aclose() for h in https))
     return report
 
 
-def latency(url: str, clients: int = 8, rounds: int = 50, api_key: str | None = None) -> Report:
-    """Each client: submit a new job, then read its status; ``rounds`` times."""
+def latency(
+    url: str, clients: int = 8, rounds: int = 50, api_key: str | None = None, client: str = "httpx"
+) -> Report:
+    """Each client: submit a new job, then read its status; ``rounds`` times. client: "httpx" or "raw"."""
 
     async def work(i, http, report):
         for _ in range(rounds):
@@ -160,17 +224,19 @@ def latency(url: str, clients: int = 8, rounds: int = 50, api_key: str | None = 
             if job_id:
                 await _status(http, report, job_id)
 
-    return asyncio.run(_run(url, clients, api_key, work))
+    return asyncio.run(_run(url, clients, api_key, work, client))
 
 
-def burst(url: str, n: int = 1000, clients: int = 8, api_key: str | None = None) -> Report:
-    """``n`` distinct submissions, split over the clients, sent back to back."""
+def burst(
+    url: str, n: int = 1000, clients: int = 8, api_key: str | None = None, client: str = "httpx"
+) -> Report:
+    """``n`` distinct submissions, split over the clients, sent back to back. client: "httpx" or "raw"."""
 
     async def work(i, http, report):
         for _ in range(n // clients + (i < n % clients)):
             await _submit(http, report)
 
-    return asyncio.run(_run(url, clients, api_key, work))
+    return asyncio.run(_run(url, clients, api_key, work, client))
 
 
 def mixed(

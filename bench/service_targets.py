@@ -1,0 +1,157 @@
+"""The service's latency and throughput targets, measured while the workers compute: status read
+p99 under 20 ms and submission p99 under 50 ms at 8 clients, and 300 submissions/s.
+
+Three set-ups, each a fresh `flexswim serve` on a fresh store with 2 workers at niceness +10:
+the embedded cluster (scheduler in the API process) with httpx clients and with the light raw
+HTTP/1.1 client of tests/support/loadtest.py, and an external `dask scheduler` process with the
+raw client. In each: 8 clients x 50 rounds of (submit a new small job, read its status), then a
+burst of 1000 submissions; the jobs (about 20 ms of work each) keep both workers busy throughout.
+CPU seconds per request are read for the load generator (this process) and for the API process
+(psutil), so the report shows who spends the two cores.
+
+    python bench/service_targets.py --json now.json [--compare before.json] [--label LABEL]
+
+``--compare`` adds a before/now table from an earlier run's JSON (the same script on another tree);
+``--median A.json B.json ...`` prints the median over such runs (no measurement).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import psutil
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the test tools (tests/support)
+
+from support import loadtest  # noqa: E402
+from support.devcluster import free_port, start_service, wait_healthy  # noqa: E402
+
+SETUPS = {
+    "embedded cluster, httpx clients": ("embedded", "httpx"),
+    "embedded cluster, raw clients": ("embedded", "raw"),
+    "external scheduler, raw clients": ("external", "raw"),
+}
+
+
+def _cpu(p: psutil.Process) -> float:
+    t = p.cpu_times()
+    return t.user + t.system
+
+
+def _phases(url: str, api: psutil.Process, client: str) -> dict:
+    loadtest.latency(url, clients=2, rounds=5, client=client)  # warm-up: connections, numba in the workers
+    loadtest.wait_until_idle(url, timeout=900)
+    out = {}
+    for phase in ("latency", "burst"):
+        before = _cpu(api)
+        if phase == "latency":
+            report = loadtest.latency(url, clients=8, rounds=50, client=client)
+        else:
+            report = loadtest.burst(url, n=1000, clients=8, client=client)
+        s = report.summary()
+        out[phase] = {
+            "wall_s": s["wall_s"],
+            "requests": s["requests"],
+            "per_s": s["throughput_per_s"],
+            "client_cpu_ms": s["client_cpu_ms_per_request"],
+            "api_cpu_ms": 1e3 * (_cpu(api) - before) / s["requests"],
+            "server_errors": s["server_errors"],
+            "by_kind": {k: {"p50": v["p50_ms"], "p99": v["p99_ms"]} for k, v in s["by_kind"].items()},
+        }
+        loadtest.wait_until_idle(url, timeout=900)
+    return out
+
+
+def run_setup(scheduler: str, client: str) -> dict:
+    with tempfile.TemporaryDirectory(prefix="flexswim-targets-") as tmp:
+        procs: list[subprocess.Popen] = []
+        env = {"FLEXSWIM_MAX_QUEUED": "5000"}
+        try:
+            if scheduler == "external":
+                dask = str(Path(sys.executable).with_name("dask"))
+                sched_file = Path(tmp) / "scheduler.json"
+                quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+                cmd = [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
+                procs.append(subprocess.Popen([*cmd, "--scheduler-file", str(sched_file)], **quiet))
+                while not sched_file.exists():
+                    time.sleep(0.2)
+                address = json.loads(sched_file.read_text())["address"]
+                for _ in range(2):
+                    worker = [dask, "worker", address, "--nthreads", "1", "--no-dashboard"]
+                    procs.append(subprocess.Popen(["nice", "-n", "10", *worker], **quiet))
+                env["FLEXSWIM_SCHEDULER"] = address
+            port = free_port()
+            proc = start_service(Path(tmp) / "jobs.sqlite3", port, env=env, workers=2, cwd=ROOT)
+            procs.append(proc)
+            url = f"http://127.0.0.1:{port}"
+            wait_healthy(url, proc)
+            return _phases(url, psutil.Process(proc.pid), client)
+        finally:
+            for p in reversed(procs):
+                p.terminate()
+                p.wait(timeout=60)
+
+
+def table(results: dict) -> list[str]:
+    lines = [
+        "| set-up | status p50 / p99 [ms] | submit p50 / p99 [ms] | burst [subs/s] | burst submit p99 [ms] "
+        "| load generator CPU, rounds / burst [ms/req] | API process CPU, rounds / burst [ms/req] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, r in results.items():
+        lat, bur = r["latency"], r["burst"]
+        st, su, bs = lat["by_kind"]["status"], lat["by_kind"]["submit"], bur["by_kind"]["submit"]
+        lines.append(
+            f"| {label} | {st['p50']:.1f} / {st['p99']:.1f} | {su['p50']:.1f} / {su['p99']:.1f} "
+            f"| {bur['per_s']:.0f} | {bs['p99']:.1f} "
+            f"| {lat['client_cpu_ms']:.2f} / {bur['client_cpu_ms']:.2f} "
+            f"| {lat['api_cpu_ms']:.2f} / {bur['api_cpu_ms']:.2f} |"
+        )
+    return lines
+
+
+def median_of(runs: list[dict]) -> dict:
+    """The element-wise median of several runs' results (the same set-ups in each)."""
+
+    def med(values):
+        first = values[0]
+        if isinstance(first, dict):
+            return {k: med([v[k] for v in values]) for k in first}
+        return statistics.median(values)
+
+    return {label: med([r[label] for r in runs]) for label in runs[0]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--json", type=Path, help="write the measurements here")
+    p.add_argument("--compare", type=Path, help="an earlier run's JSON: print a before/now table")
+    p.add_argument("--only", choices=list(SETUPS), action="append", help="run only these set-ups")
+    p.add_argument("--median", type=Path, nargs="+", help="print the median of these runs' JSON and stop")
+    a = p.parse_args(argv)
+    if a.median:
+        print("\n".join(table(median_of([json.loads(f.read_text()) for f in a.median]))))
+        return 0
+    results = {label: run_setup(*SETUPS[label]) for label in (a.only or SETUPS)}
+    if a.json:
+        a.json.write_text(json.dumps(results, indent=1))
+    print("\n".join(table(results)))
+    if a.compare:
+        before = json.loads(a.compare.read_text())
+        print("\nbefore:")
+        print("\n".join(table({k: v for k, v in before.items() if k in results})))
+    errors = sum(r[ph]["server_errors"] for r in results.values() for ph in ("latency", "burst"))
+    print(f"\n5xx answers other than the configured 503: {errors}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
