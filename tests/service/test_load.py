@@ -49,3 +49,23 @@ def test_mixed_load_during_a_sweep_loses_nothing(tmp_path):
         assert store.integrity_check() == "ok"
     finally:
         store.close()
+
+
+def test_the_light_load_generator_speaks_the_same_http(tmp_path):
+    """loadtest's raw HTTP/1.1 client (the benchmark's light load generator) against a live server:
+    the same answers as httpx gives, on kept-alive connections, and the jobs run."""
+    db, port = tmp_path / "jobs.sqlite3", _free_port()
+    url = f"http://127.0.0.1:{port}"
+    proc = _start(db, port)
+    try:
+        with httpx.Client(base_url=url, timeout=10) as http:
+            _wait_healthy(http, proc)
+            summary = loadtest.latency(url, clients=2, rounds=3, client="raw").summary()
+            assert summary["by_kind"]["submit"]["statuses"] == {202: 6}, summary
+            assert summary["by_kind"]["status"]["statuses"] == {200: 6}, summary
+            assert summary["accepted_jobs"] == 6 and summary["client_cpu_ms_per_request"] > 0
+            loadtest.wait_until_idle(url, timeout=120)
+            jobs = http.get("/v1/jobs").json()["items"]
+            assert len(jobs) == 6 and {j["status"] for j in jobs} == {"succeeded"}
+    finally:
+        _stop(proc)
