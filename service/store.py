@@ -120,7 +120,8 @@ class JobStore:
             )
             self._db.row_factory = sqlite3.Row
             self.read_only = True
-        self._read_lock = threading.Lock()
+        # A read-only store has one connection: its reads share the one lock.
+        self._read_lock = self._lock if self.read_only else threading.Lock()
         self._reader = self._db if self.read_only else self._open_reader()
 
     def _open_reader(self) -> sqlite3.Connection:
@@ -149,8 +150,8 @@ class JobStore:
         return db
 
     def close(self) -> None:
-        with self._read_lock:
-            if self._reader is not self._db:
+        if self._reader is not self._db:
+            with self._read_lock:
                 self._reader.close()
         with self._lock:
             self._db.close()
