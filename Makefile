@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml requirements/constraints.txt
 install: $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/pytest
+	$(BIN)/pytest --durations=20  # the slowest tests, to keep the suite fast
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
