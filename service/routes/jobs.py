@@ -53,18 +53,20 @@ def _accept(job: Job, who: str, store, runner, max_queued: int) -> tuple[dict, b
     thread hop for the whole submission (the normalisation, the store's count and insert, the
     hand-over to the runner's dispatcher), not one per step: each hop costs the event loop a wake-up
     while both cores compute. The insert itself answers a body already live (INSERT OR IGNORE on
-    the live-key index), so no look-up precedes it unless the queue is full."""
+    the live-key index), so no look-up precedes it unless the queue is full or the store read-only
+    (whose insert then fails with the store's own 503)."""
     body = job.normalised()
     key = job_key(body)
-    if store.count_active() >= max_queued:  # a full queue still answers a job it holds
+    if store.read_only or store.count_active() >= max_queued:  # these still answer a job they hold
         found = store.find(key, who)
         if found is not None:
             return found, False
-        raise Problem(
-            503,
-            f"{max_queued} jobs queued or running; retry later",
-            headers={"Retry-After": str(RETRY_AFTER)},
-        )
+        if not store.read_only:
+            raise Problem(
+                503,
+                f"{max_queued} jobs queued or running; retry later",
+                headers={"Retry-After": str(RETRY_AFTER)},
+            )
     found, created = store.create(body["kind"], body, key, who)  # or the live job with this key
     if created:
         runner.submit(found)

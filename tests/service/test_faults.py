@@ -429,6 +429,10 @@ def test_a_read_only_store_serves_reads_answers_503_to_writes_and_keeps_every_jo
             assert http.get("/healthz").json()["store"] == "read-only"
             assert http.get(f"/v1/jobs/{done['id']}").json()["result"] == done["result"]
             assert http.get("/v1/jobs").json()["total"] == 3
+            # A body it holds (live) is still answered: deduplication reads, it does not write.
+            again = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}})
+            assert again.status_code == 202 and again.json()["id"] == done["id"], again.text
+            assert again.json()["deduplicated"] is True
             for r in (
                 http.post(
                     "/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST | {"max_periods": 7}}}
