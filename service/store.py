@@ -89,6 +89,12 @@ def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
+def _lease_guard(server: str | None) -> tuple[str, tuple]:
+    """The WHERE clause (and its argument) that limits a write to the jobs ``server`` holds; none
+    for None."""
+    return ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
+
+
 def _row(row: sqlite3.Row | None) -> dict | None:
     if row is None:
         return None
@@ -400,16 +406,18 @@ class JobStore:
     def mark_running(self, job_id: str, server: str | None = None) -> bool:
         """queued -> running (sets started_at); with ``server``, only while it holds the job's lease.
         Attempts are counted by :meth:`claim`, not here."""
-        guard, args = ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
+        guard, args = _lease_guard(server)
         return self._update(
             f"UPDATE jobs SET status = 'running', started_at = ? WHERE id = ? AND status = 'queued' {guard}",
             (_now(), job_id, *args),
         )
 
     def mark_progress(self, job_id: str, progress: float, server: str | None = None) -> bool:
-        """:meth:`mark_running` and :meth:`set_progress` in one write (the runner's progress events)."""
+        """A queued or running job's progress, raised (never lowered), the job marked running (with
+        started_at) if it was queued: one write per progress event. With ``server``, only while it
+        holds the job's lease."""
         p = min(max(float(progress), 0.0), 1.0)
-        guard, args = ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
+        guard, args = _lease_guard(server)
         return self._update(
             "UPDATE jobs SET started_at = CASE WHEN status = 'queued' THEN ? ELSE started_at END, "
             "status = 'running', progress = max(progress, ?) "
@@ -425,16 +433,6 @@ class JobStore:
             (job_id,),
         )
 
-    def set_progress(self, job_id: str, progress: float, server: str | None = None) -> bool:
-        """Raise a running job's progress (never lowers it); with ``server``, only while it holds the
-        job's lease."""
-        p = min(max(float(progress), 0.0), 1.0)
-        guard, args = ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
-        return self._update(
-            f"UPDATE jobs SET progress = max(progress, ?) WHERE id = ? AND status = 'running' {guard}",
-            (p, job_id, *args),
-        )
-
     def attach_partial(
         self,
         job_id: str,
@@ -445,7 +443,7 @@ class JobStore:
         """Give a cancelled job that has no result yet the cases that had finished (``result``) and its
         figures, e.g. when it was cancelled through another server than the one running it (with
         ``server``: only if it held the job's lease). False if the job is not cancelled or has a result."""
-        guard, args = ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
+        guard, args = _lease_guard(server)
         with self._lock, self._db:
             done = (
                 self._db.execute(
@@ -497,7 +495,7 @@ class JobStore:
             status,
             job_id,
         )
-        guard, more = ("AND lease_owner = ?", (server,)) if server is not None else ("", ())
+        guard, more = _lease_guard(server)
         with self._lock, self._db:
             done = (
                 self._db.execute(

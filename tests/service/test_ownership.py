@@ -74,7 +74,7 @@ def test_of_two_servers_claiming_one_job_exactly_one_gets_it_and_one_attempt_is_
         b.close()
 
 
-def test_mark_progress_is_mark_running_and_set_progress_in_one_write(tmp_path):
+def test_mark_progress_marks_running_and_raises_progress_in_one_write(tmp_path):
     store = JobStore(tmp_path / "jobs.sqlite3")
     try:
         job = new_job(store)

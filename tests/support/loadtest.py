@@ -101,6 +101,9 @@ class Report:
         }
 
 
+_dumps = json.dumps  # RawClient.post takes httpx's keyword json=, which hides the module there
+
+
 class _RawResponse:
     def __init__(self, status: int, body: bytes):
         self.status_code, self._body = status, body
@@ -147,7 +150,6 @@ class RawClient:
             await self.writer.wait_closed()
 
 
-_dumps = json.dumps
 TRANSPORT_ERRORS = (httpx.HTTPError, OSError, asyncio.IncompleteReadError, ValueError)
 
 
