@@ -7,7 +7,6 @@ server process's CPU time): the embedded cluster (scheduler in the API process) 
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import tempfile
@@ -19,7 +18,7 @@ import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from support.devcluster import free_port, wait_healthy  # noqa: E402
+from support.devcluster import ProcessCluster, free_port, wait_healthy  # noqa: E402
 
 FAST = {"panels": 10, "steps_per_period": 20, "max_periods": 3}
 READS, SUBMISSIONS = 500, 200
@@ -79,28 +78,14 @@ def main() -> int:
         finally:
             proc.terminate()
             proc.wait(timeout=60)
-    with tempfile.TemporaryDirectory() as tmp:
-        dask = str(Path(sys.executable).with_name("dask"))
-        sched_file = Path(tmp) / "scheduler.json"
-        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-        sched = [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
-        procs = [subprocess.Popen([*sched, "--scheduler-file", str(sched_file)], **quiet)]
+    with tempfile.TemporaryDirectory() as tmp, ProcessCluster(workers=2, niceness=10) as cluster:
+        proc, url = serve(Path(tmp), ["--scheduler", cluster.address])
         try:
-            while not sched_file.exists():
-                time.sleep(0.2)
-            address = json.loads(sched_file.read_text())["address"]
-            for _ in range(2):
-                worker = ["nice", "-n", "10", dask, "worker", address, "--nthreads", "1", "--no-dashboard"]
-                procs.append(subprocess.Popen(worker, **quiet))
-            proc, url = serve(Path(tmp), ["--scheduler", address])
-            procs.append(proc)
-            rows["external scheduler and workers (`serve --scheduler`)"] = measure(
-                url, psutil.Process(proc.pid)
-            )
+            label = "external scheduler and workers (`serve --scheduler`)"
+            rows[label] = measure(url, psutil.Process(proc.pid))
         finally:
-            for p in reversed(procs):
-                p.terminate()
-                p.wait(timeout=60)
+            proc.terminate()
+            proc.wait(timeout=60)
     print("| server | status read [ms CPU] | listing [ms CPU] | submission [ms CPU] |")
     print("|---|---|---|---|")
     for label, r in rows.items():

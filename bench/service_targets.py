@@ -18,12 +18,11 @@ CPU seconds per request are read for the load generator (this process) and for t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import psutil
@@ -32,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the test tools (tests/support)
 
 from support import loadtest  # noqa: E402
-from support.devcluster import free_port, start_service, wait_healthy  # noqa: E402
+from support.devcluster import ProcessCluster, free_port, start_service, wait_healthy  # noqa: E402
 
 SETUPS = {
     "embedded cluster, httpx clients": ("embedded", "httpx"),
@@ -71,33 +70,20 @@ def _phases(url: str, api: psutil.Process, client: str) -> dict:
 
 
 def run_setup(scheduler: str, client: str) -> dict:
-    with tempfile.TemporaryDirectory(prefix="flexswim-targets-") as tmp:
-        procs: list[subprocess.Popen] = []
+    with tempfile.TemporaryDirectory(prefix="flexswim-targets-") as tmp, contextlib.ExitStack() as stack:
         env = {"FLEXSWIM_MAX_QUEUED": "5000"}
+        if scheduler == "external":
+            cluster = stack.enter_context(ProcessCluster(workers=2, niceness=10))
+            env["FLEXSWIM_SCHEDULER"] = cluster.address
+        port = free_port()
+        proc = start_service(Path(tmp) / "jobs.sqlite3", port, env=env, workers=2, cwd=ROOT)
         try:
-            if scheduler == "external":
-                dask = str(Path(sys.executable).with_name("dask"))
-                sched_file = Path(tmp) / "scheduler.json"
-                quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-                cmd = [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
-                procs.append(subprocess.Popen([*cmd, "--scheduler-file", str(sched_file)], **quiet))
-                while not sched_file.exists():
-                    time.sleep(0.2)
-                address = json.loads(sched_file.read_text())["address"]
-                for _ in range(2):
-                    worker = [dask, "worker", address, "--nthreads", "1", "--no-dashboard"]
-                    procs.append(subprocess.Popen(["nice", "-n", "10", *worker], **quiet))
-                env["FLEXSWIM_SCHEDULER"] = address
-            port = free_port()
-            proc = start_service(Path(tmp) / "jobs.sqlite3", port, env=env, workers=2, cwd=ROOT)
-            procs.append(proc)
             url = f"http://127.0.0.1:{port}"
             wait_healthy(url, proc)
             return _phases(url, psutil.Process(proc.pid), client)
         finally:
-            for p in reversed(procs):
-                p.terminate()
-                p.wait(timeout=60)
+            proc.terminate()
+            proc.wait(timeout=60)
 
 
 def table(results: dict) -> list[str]:

@@ -104,8 +104,9 @@ def compile_status_shim(dest: Path) -> Path:
     """Compile status_shim.c into ``dest`` (a shared library); CalledProcessError/OSError on failure."""
     source = Path(__file__).resolve().parent / SHIM_SOURCE
     compiler = shlex.split(os.environ.get("CC") or "cc")
-    cmd = [*compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(dest), str(source), "-ldl"]
-    subprocess.run(cmd + ["-lpthread"], check=True, capture_output=True, text=True)
+    flags = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden"]
+    cmd = [*compiler, *flags, "-o", str(dest), str(source), "-ldl", "-lpthread"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
     return dest
 
 

@@ -100,10 +100,13 @@ class ProcessCluster:
         port: int | None = None,
         log_dir: str | Path | None = None,
         scheduler_file: str | Path | None = None,
+        niceness: int = 0,
     ):
         """``scheduler_file``: the scheduler writes its address there (``dask scheduler
         --scheduler-file``) and the workers find it there (``dask worker --scheduler-file``), as on
-        an HPC cluster; None: the workers are given the address."""
+        an HPC cluster; None: the workers are given the address. ``niceness``: the workers run at
+        it (``nice -n``), as the embedded cluster's do, so that a service on the same cores keeps
+        its priority."""
         self.port = port or free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         self.log_dir = Path(log_dir) if log_dir else None
@@ -111,15 +114,17 @@ class ProcessCluster:
         self.scheduler: subprocess.Popen | None = None
         self.workers: list[subprocess.Popen] = []
         self._initial = workers
+        self.niceness = niceness
 
-    def _spawn(self, args: list[str], name: str) -> subprocess.Popen:
+    def _spawn(self, args: list[str], name: str, niceness: int = 0) -> subprocess.Popen:
         out = subprocess.DEVNULL
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             out = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 - the child owns it
         try:
+            nice = ["nice", "-n", str(niceness)] if niceness else []  # nice execs dask: the same pid
             return subprocess.Popen(
-                [_dask(), *args], stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ)
+                [*nice, _dask(), *args], stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ)
             )
         finally:
             if out is not subprocess.DEVNULL:
@@ -156,7 +161,7 @@ class ProcessCluster:
             [self.address] if self.scheduler_file is None else ["--scheduler-file", str(self.scheduler_file)]
         )
         args = ["worker", *where, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"]
-        w = self._spawn(args, f"worker-{len(self.workers)}")
+        w = self._spawn(args, f"worker-{len(self.workers)}", self.niceness)
         self.workers.append(w)
         return w
 
