@@ -350,10 +350,14 @@ class Runner:
                     self._dispatch(batch)
                 except Exception:  # noqa: BLE001 - the thread must live; the jobs are retried as lost
                     log.exception("dispatching %d job(s)", len(batch))
-                    with self._lock:
-                        for _, state in batch:
-                            state.lost.update(i for i in range(len(state.cases)) if i not in state.futures)
-                    self._lost.set()
+                    self._mark_lost(batch)
+
+    def _mark_lost(self, batch: list[tuple[str, _Running]]) -> None:
+        """The cases of these jobs that have no future are lost: the watchdog submits them again."""
+        with self._lock:
+            for _, state in batch:
+                state.lost.update(i for i in range(len(state.cases)) if i not in state.futures)
+        self._lost.set()
 
     def _dispatch(self, batch: list[tuple[str, _Running]]) -> None:
         """Submit every case of the jobs in ``batch`` that are still this runner's (a job cancelled
@@ -383,10 +387,7 @@ class Runner:
             )
         except Exception:  # noqa: BLE001 - disconnected: the watchdog submits them once connected
             log.warning("%d job(s): the scheduler cannot be reached; submitting once it is back", len(batch))
-            with self._lock:
-                for _, state, i in calls:
-                    state.lost.add(i)
-            self._lost.set()
+            self._mark_lost(batch)
             return
         with self._lock:
             for (_, state, i), fut in zip(calls, futures, strict=True):
