@@ -50,6 +50,7 @@ log = logging.getLogger("flexswim.service")
 # The longest a health check waits for the Dask scheduler [s].
 HEALTH_TIMEOUT = 2.0
 DISPATCH_BATCH = 256  # jobs handed to Dask in one Client.map at most
+_ASK = object()  # a case's result not gathered yet: ask its future
 
 
 def resolve(path: str) -> Callable[..., Any]:
@@ -116,6 +117,11 @@ class Runner:
         self._pending: deque[tuple[str, _Running]] = deque()
         self._dispatch_wake = threading.Event()
         self._dispatcher: threading.Thread | None = None
+        # Finished futures wait in _done for the writer thread, which collects the results of all
+        # that have gathered with one Client.gather (see _collect).
+        self._done: deque[tuple[str, int, Any]] = deque()
+        self._done_lock = threading.Lock()
+        self._collecting = False  # a collection is queued on the writer thread
         # What runs a case and what fits a sweep (settings.task / settings.fit: faults are injected there).
         self.task = resolve(settings.task)
         self.fit = resolve(settings.fit)
@@ -395,7 +401,7 @@ class Runner:
         for (job_id, _, i), fut in zip(calls, futures, strict=True):
             # Results are written (and sweeps fitted and drawn) on the writer thread, never on the
             # Dask client's event loop.
-            fut.add_done_callback(lambda f, job_id=job_id, i=i: self._later(self._on_done, job_id, i, f))
+            fut.add_done_callback(lambda f, job_id=job_id, i=i: self._collect(job_id, i, f))
 
     def cancel(self, job_id: str) -> bool:
         """queued/running -> cancelled; stops its tasks (False if it had finished). The cases of a
@@ -491,7 +497,43 @@ class Runner:
             total = (len(state.results) + sum(state.progress.values())) / len(state.cases)
         self.store.mark_progress(job_id, min(total, 0.99), self.server_id)
 
-    def _on_done(self, job_id: str, case: int, fut) -> None:
+    def _collect(self, job_id: str, case: int, fut) -> None:
+        """A case's future is done (called on the Dask client's event loop): queue it for the writer
+        thread, where :meth:`_collect_done` takes every future that has gathered meanwhile."""
+        with self._done_lock:
+            self._done.append((job_id, case, fut))
+            if self._collecting:
+                return
+            self._collecting = True
+        self._later(self._collect_done)
+
+    def _collect_done(self) -> None:
+        """(writer thread) The results of the futures done so far, fetched with one Client.gather
+        (one round trip to the scheduler for all of them, where each fut.result() is one of its own),
+        then written one job at a time (:meth:`_on_done`)."""
+        with self._done_lock:
+            batch = list(self._done)
+            self._done.clear()
+            self._collecting = False
+        values = self._gather([fut for _, _, fut in batch if getattr(fut, "status", "") == "finished"])
+        for job_id, case, fut in batch:
+            self._on_done(job_id, case, fut, values.get(id(fut), _ASK))
+
+    def _gather(self, futures: list) -> dict[int, Any]:
+        """{id(future): its result} of finished futures, in one Client.gather; {} for fewer than two,
+        or if the gather fails (a worker lost meanwhile: each future is then asked on its own, and
+        reports its own error)."""
+        if len(futures) < 2:
+            return {}
+        try:
+            results = self.client.gather(futures)
+        except Exception:  # noqa: BLE001 - asked one by one instead
+            return {}
+        return {id(fut): res for fut, res in zip(futures, results, strict=True)}
+
+    def _on_done(self, job_id: str, case: int, fut, value: Any = _ASK) -> None:
+        """Record the result of one case (``value``, or asked from ``fut`` if it is _ASK), and write
+        its job once all its cases are back."""
         if self._closing:
             return
         if fut.cancelled():  # by cancel() (the job is gone from _jobs), or lost with the scheduler
@@ -502,7 +544,7 @@ class Runner:
                     self._lost.set()
             return
         try:
-            res = fut.result()
+            res = fut.result() if value is _ASK else value
         except Exception as exc:  # the task raised, or KilledWorker after repeated worker deaths
             res = {"converged": False, "failure": f"the task failed: {type(exc).__name__}: {exc}"}
         if not isinstance(res, dict):
@@ -544,9 +586,8 @@ class Runner:
                 state.outcome = ("failed", None, f"{type(exc).__name__}: {exc}", {})
         status, result, error, figures = state.outcome
         try:
-            # A job may finish before its first progress event arrives. Only while this server holds
-            # the lease: a job cancelled or taken over meanwhile is left as it is.
-            self.store.mark_running(job_id, self.server_id)
+            # Only while this server holds the lease: a job cancelled or taken over meanwhile is left
+            # as it is. (A job that finishes before its first progress event gets its started_at here.)
             written = self.store.finish(
                 job_id, status, result=result, error=error, figures=figures, server=self.server_id
             )

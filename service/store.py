@@ -65,6 +65,23 @@ CREATE TABLE IF NOT EXISTS figures (
     data TEXT,
     PRIMARY KEY (job_id, name)
 );
+-- The number of queued and running jobs, kept by triggers, so that the queue-limit check of every
+-- submission reads one row instead of counting the active jobs (O(1) however long the queue). It is
+-- recounted at every opening (one statement, after the triggers exist: exact, and self-healing).
+CREATE TABLE IF NOT EXISTS counts (name TEXT PRIMARY KEY, n INTEGER NOT NULL);
+CREATE TRIGGER IF NOT EXISTS jobs_active_insert AFTER INSERT ON jobs
+    WHEN NEW.status IN ('queued', 'running')
+    BEGIN UPDATE counts SET n = n + 1 WHERE name = 'active'; END;
+CREATE TRIGGER IF NOT EXISTS jobs_active_delete AFTER DELETE ON jobs
+    WHEN OLD.status IN ('queued', 'running')
+    BEGIN UPDATE counts SET n = n - 1 WHERE name = 'active'; END;
+CREATE TRIGGER IF NOT EXISTS jobs_active_update AFTER UPDATE OF status ON jobs
+    WHEN (OLD.status IN ('queued', 'running')) != (NEW.status IN ('queued', 'running'))
+    BEGIN UPDATE counts
+        SET n = n + (NEW.status IN ('queued', 'running')) - (OLD.status IN ('queued', 'running'))
+        WHERE name = 'active'; END;
+INSERT OR REPLACE INTO counts (name, n)
+    VALUES ('active', (SELECT count(*) FROM jobs WHERE status IN ('queued', 'running')));
 -- The service processes on this store (one row each while it runs): who may hold leases, and where.
 CREATE TABLE IF NOT EXISTS servers (
     id TEXT PRIMARY KEY,
@@ -195,9 +212,17 @@ class JobStore:
         return None if row is None else row[0]
 
     def count_active(self) -> int:
-        with self._lock:
+        """Queued and running jobs: the row the triggers keep (on the read connection, so it never
+        waits for a write), or a count on a read-only store older than that row."""
+        with self._read_lock:
+            try:
+                row = self._reader.execute("SELECT n FROM counts WHERE name = 'active'").fetchone()
+            except sqlite3.OperationalError:  # no such table: a read-only store of an older version
+                row = None
+            if row is not None:
+                return row[0]
             q = "SELECT count(*) FROM jobs WHERE status IN (?, ?)"
-            return self._db.execute(q, ACTIVE).fetchone()[0]
+            return self._reader.execute(q, ACTIVE).fetchone()[0]
 
     def unfinished(self) -> list[dict]:
         """Jobs left queued or running (oldest first): what a restart must resubmit."""
@@ -220,27 +245,37 @@ class JobStore:
         server, expires, attempts = "", None, 0
         if self._new_lease is not None:
             server, expires, attempts = self._new_lease[0], time.time() + self._new_lease[1], 1
+        text, created_at = json.dumps(body, allow_nan=False), _now()
         with self._lock, self._db:
             cur = self._db.execute(
                 "INSERT OR IGNORE INTO jobs (id, kind, status, body, key, owner, created_at, "
                 "lease_owner, lease_expires, attempts) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    job_id,
-                    kind,
-                    json.dumps(body, allow_nan=False),
-                    key,
-                    owner,
-                    _now(),
-                    server,
-                    expires,
-                    attempts,
-                ),
+                (job_id, kind, text, key, owner, created_at, server, expires, attempts),
             )
-            created = cur.rowcount > 0
-            row = self._db.execute(
-                f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key)
-            ).fetchone()
-        return _row(row), created
+            if cur.rowcount == 0:  # a live job has this key: answer it
+                row = self._db.execute(
+                    f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key)
+                ).fetchone()
+                return _row(row), False
+        # Created: the row is what was inserted (no read back), the columns' defaults spelt out.
+        job = {
+            "id": job_id,
+            "kind": kind,
+            "status": "queued",
+            "body": json.loads(text),
+            "key": key,
+            "owner": owner,
+            "progress": 0.0,
+            "created_at": created_at,
+            "started_at": None,
+            "finished_at": None,
+            "result": None,
+            "error": None,
+            "attempts": attempts,
+            "lease_owner": server,
+            "lease_expires": expires,
+        }
+        return job, True
 
     def find(self, key: str, owner: str = "") -> dict | None:
         """The live job with this key, if any (failed and cancelled ones do not answer a resubmission)."""
@@ -484,12 +519,16 @@ class JobStore:
         """queued/running -> succeeded | failed | cancelled, with the job's figures (name -> PNG bytes,
         or the data to draw it from) in the same transaction; False if it had finished already. With
         ``server``: only while that server holds the job's lease (a server that lost its lease to a
-        takeover writes nothing); without it (a cancellation), whoever holds it."""
+        takeover writes nothing); without it (a cancellation), whoever holds it. A job that succeeds or
+        fails before its first progress event was written gets its started_at now too (a cancelled
+        one that never ran keeps none)."""
         if status not in FINISHED:
             raise ValueError(f"status {status!r}: allowed {', '.join(FINISHED)}")
+        now = _now()
         args = (
             status,
-            _now(),
+            now,
+            None if status == "cancelled" else now,
             None if result is None else json.dumps(result, allow_nan=False),
             error,
             status,
@@ -499,7 +538,8 @@ class JobStore:
         with self._lock, self._db:
             done = (
                 self._db.execute(
-                    "UPDATE jobs SET status = ?, finished_at = ?, result = ?, error = ?, "
+                    "UPDATE jobs SET status = ?, finished_at = ?, started_at = coalesce(started_at, ?), "
+                    "result = ?, error = ?, "
                     "progress = CASE WHEN ? = 'succeeded' THEN 1 ELSE progress END, lease_expires = NULL "
                     f"WHERE id = ? AND status IN ('queued', 'running') {guard}",
                     (*args, *more),

@@ -373,12 +373,14 @@ def test_a_full_store_answers_503_and_keeps_every_accepted_job(tmp_path, small_d
     try:
         with httpx.Client(base_url=base, timeout=10) as http:
             _wait_healthy(http, proc)
-            accepted, refused = [], []
-            for i in range(3000):  # ~1 kB a job and its result: 1 MiB is full long before
+            accepted, refused, free = [], [], []
+            for i in range(3000):  # 20-30 kB a job with its result and time series: full long before
                 r = http.post("/v1/jobs", json=tiny_job(i))
                 if r.status_code == 202:
                     accepted.append(r.json()["id"])
                     continue
+                disk = os.statvfs(small_disk)
+                free.append(disk.f_bavail * disk.f_frsize)
                 assert r.status_code == 503 and r.headers["content-type"].startswith(
                     "application/problem+json"
                 )
@@ -386,7 +388,9 @@ def test_a_full_store_answers_503_and_keeps_every_accepted_job(tmp_path, small_d
                 refused.append(i)
                 if len(refused) >= 3:
                     break
-            assert refused and len(accepted) > 50, (len(accepted), _log(proc)[-2000:])
+            # Refused because the disk is full, not before: at the first refusal less than a tenth of
+            # it was left (0 bytes, measured), and jobs had been accepted until then.
+            assert refused and accepted and free[0] < 100_000, (len(accepted), free, _log(proc)[-2000:])
             assert http.get("/healthz").status_code == 200
             assert http.get(f"/v1/jobs/{accepted[0]}").status_code == 200  # reads still work
 

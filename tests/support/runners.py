@@ -32,6 +32,10 @@ class FakeFuture:
     def cancelled(self) -> bool:
         return self._cancelled
 
+    @property
+    def status(self) -> str:  # as Dask's: what the runner's batched gather looks at
+        return "cancelled" if self._cancelled else "pending" if self._result is None else "finished"
+
     def result(self) -> dict:
         return self._result
 
@@ -54,6 +58,10 @@ class FakeClient:
 
     def map(self, fn, job_ids, cases, spec_jsons, *args, **kwargs) -> list[FakeFuture]:
         return [self.submit(fn, j, c, s) for j, c, s in zip(job_ids, cases, spec_jsons, strict=True)]
+
+    def gather(self, futures: list[FakeFuture]) -> list[dict]:
+        self.gathered = getattr(self, "gathered", 0) + len(futures)
+        return [f.result() for f in futures]
 
     def subscribe_topic(self, *args) -> None:
         pass

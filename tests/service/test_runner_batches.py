@@ -1,0 +1,56 @@
+"""The runner hands work over in batches: the results of cases that finish while its writer thread is
+busy are fetched with one gather, and each job is still written exactly as if they had come one by one
+(a Runner with the stand-in Dask client of tests/support/runners.py; results of the linear method)."""
+
+from __future__ import annotations
+
+import threading
+
+from support.runners import close, flush, make_runner, new_job, real_result
+
+AMPLITUDES = (0.04, 0.06, 0.08, 0.10)
+
+
+def test_results_that_finish_together_are_gathered_at_once_and_written_in_full(tmp_path):
+    runner = make_runner(tmp_path / "jobs.sqlite3")
+    try:
+        runner.recover()
+        cases = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in AMPLITUDES]
+        sweep = new_job(runner.store, kind="sweep", cases=cases)
+        single = new_job(runner.store, spec={"gait": {"amplitude": 0.07}, "numerics": {"method": "linear"}})
+        runner.submit(sweep)
+        runner.submit(single)
+        futures = runner.client.submitted
+        assert len(futures) == 5
+        busy = threading.Event()
+        runner._writer.submit(busy.wait)  # the writer is busy while every case finishes
+        for fut in futures:
+            fut.finish(real_result(fut.spec_json))
+        busy.set()
+        flush(runner)
+        assert runner.client.gathered == 5  # one gather of all five
+        done, one = runner.store.get(sweep["id"]), runner.store.get(single["id"])
+        assert done["status"] == one["status"] == "succeeded"
+        assert [c["A_star"] for c in done["result"]["cases"]] == [
+            real_result(f.spec_json)["A_star"] for f in futures[:4]
+        ]
+        assert done["result"]["fit"]["n_cases"] == 4
+        assert one["result"]["A_star"] == real_result(futures[4].spec_json)["A_star"]
+        assert one["started_at"] is not None and one["progress"] == 1.0
+    finally:
+        close(runner)
+
+
+def test_a_result_that_finishes_alone_is_asked_of_its_future(tmp_path):
+    runner = make_runner(tmp_path / "jobs.sqlite3")
+    try:
+        runner.recover()
+        job = new_job(runner.store)
+        runner.submit(job)
+        (fut,) = runner.client.submitted
+        fut.finish(real_result(fut.spec_json))
+        flush(runner)
+        assert getattr(runner.client, "gathered", 0) == 0  # no gather for one future
+        assert runner.store.get(job["id"])["status"] == "succeeded"
+    finally:
+        close(runner)
