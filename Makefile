@@ -13,8 +13,10 @@ $(STAMP): pyproject.toml requirements/constraints.txt
 
 install: $(STAMP)
 
+# One pytest worker per logical CPU (pytest-xdist); the tests of one file stay on one worker, so the
+# fault tests never overlap one another and a module's shared server is started once.
 test: $(STAMP)
-	$(BIN)/pytest --durations=20  # the slowest tests, to keep the suite fast
+	$(BIN)/pytest -n logical --dist loadfile --durations=20  # the slowest tests, to keep the suite fast
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
