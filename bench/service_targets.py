@@ -6,8 +6,9 @@ the embedded cluster (scheduler in the API process) with httpx clients and with 
 HTTP/1.1 client of tests/support/loadtest.py, and an external `dask scheduler` process with the
 raw client. In each: 8 clients x 50 rounds of (submit a new small job, read its status), then a
 burst of 1000 submissions; the jobs (about 20 ms of work each) keep both workers busy throughout.
-CPU seconds per request are read for the load generator (this process) and for the API process
-(psutil), so the report shows who spends the two cores.
+CPU seconds per request are read (psutil) for the load generator (this process), the API process,
+the Dask workers (the embedded cluster's processes, or the external ones) and the external scheduler,
+so the report shows who spends the two cores.
 
     python bench/service_targets.py --json now.json [--compare before.json] [--label LABEL]
 
@@ -45,12 +46,26 @@ def _cpu(p: psutil.Process) -> float:
     return t.user + t.system
 
 
-def _phases(url: str, api: psutil.Process, client: str) -> dict:
+def _group_cpu(procs: list[psutil.Process]) -> float:
+    total = 0.0
+    for p in procs:
+        try:
+            total += _cpu(p)
+        except psutil.Error:  # gone (a worker restarted): its time is lost, a lower bound then
+            pass
+    return total
+
+
+def _phases(url: str, api: psutil.Process, client: str, others: dict) -> dict:
+    """The two phases; ``others``: {name: a function returning that group's processes}, read after
+    the warm-up (the embedded cluster's workers are the API process's children by then)."""
     loadtest.latency(url, clients=2, rounds=5, client=client)  # warm-up: connections, numba in the workers
     loadtest.wait_until_idle(url, timeout=900)
+    groups = {name: find() for name, find in others.items()}
     out = {}
     for phase in ("latency", "burst"):
         before = _cpu(api)
+        before_groups = {name: _group_cpu(procs) for name, procs in groups.items()}
         if phase == "latency":
             report = loadtest.latency(url, clients=8, rounds=50, client=client)
         else:
@@ -62,6 +77,10 @@ def _phases(url: str, api: psutil.Process, client: str) -> dict:
             "per_s": s["throughput_per_s"],
             "client_cpu_ms": s["client_cpu_ms_per_request"],
             "api_cpu_ms": 1e3 * (_cpu(api) - before) / s["requests"],
+            "other_cpu_ms": {
+                name: 1e3 * (_group_cpu(procs) - before_groups[name]) / s["requests"]
+                for name, procs in groups.items()
+            },
             "server_errors": s["server_errors"],
             "by_kind": {k: {"p50": v["p50_ms"], "p99": v["p99_ms"]} for k, v in s["by_kind"].items()},
         }
@@ -80,10 +99,43 @@ def run_setup(scheduler: str, client: str) -> dict:
         try:
             url = f"http://127.0.0.1:{port}"
             wait_healthy(url, proc)
-            return _phases(url, psutil.Process(proc.pid), client)
+            api = psutil.Process(proc.pid)
+            if scheduler == "external":
+                others = {
+                    "workers": lambda: _tree([w.pid for w in cluster.workers]),
+                    "scheduler": lambda: _tree([cluster.scheduler.pid]),
+                }
+            else:  # the embedded cluster's nannies and workers are the API process's children
+                others = {"workers": lambda: api.children(recursive=True)}
+            return _phases(url, api, client, others)
         finally:
             proc.terminate()
             proc.wait(timeout=60)
+
+
+def _tree(pids: list[int]) -> list[psutil.Process]:
+    procs = [psutil.Process(pid) for pid in pids]
+    return procs + [c for p in procs for c in p.children(recursive=True)]
+
+
+def cpu_table(results: dict) -> list[str]:
+    """Where the CPU goes during the burst: ms of CPU per submission of each process group, and
+    their sum against the two cores' capacity over the burst's wall time."""
+    lines = [
+        "| set-up | API process | Dask workers (niceness +10) | external scheduler | load generator "
+        "| sum [ms/sub] | two cores' capacity [ms/sub] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, r in results.items():
+        b = r["burst"]
+        other = b.get("other_cpu_ms", {})
+        parts = [b["api_cpu_ms"], other.get("workers", 0.0), other.get("scheduler", 0.0), b["client_cpu_ms"]]
+        sched = f"{other['scheduler']:.2f}" if "scheduler" in other else "(in the API process)"
+        lines.append(
+            f"| {label} | {parts[0]:.2f} | {parts[1]:.2f} | {sched} | {parts[3]:.2f} | {sum(parts):.2f} "
+            f"| {2e3 / b['per_s']:.2f} |"
+        )
+    return lines
 
 
 def table(results: dict) -> list[str]:
@@ -124,12 +176,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--median", type=Path, nargs="+", help="print the median of these runs' JSON and stop")
     a = p.parse_args(argv)
     if a.median:
-        print("\n".join(table(median_of([json.loads(f.read_text()) for f in a.median]))))
+        med = median_of([json.loads(f.read_text()) for f in a.median])
+        print("\n".join(table(med)))
+        if all("other_cpu_ms" in r["burst"] for r in med.values()):
+            print("\nCPU per submission in the burst [ms]:")
+            print("\n".join(cpu_table(med)))
         return 0
     results = {label: run_setup(*SETUPS[label]) for label in (a.only or SETUPS)}
     if a.json:
         a.json.write_text(json.dumps(results, indent=1))
     print("\n".join(table(results)))
+    print("\nCPU per submission in the burst [ms]:")
+    print("\n".join(cpu_table(results)))
     if a.compare:
         before = json.loads(a.compare.read_text())
         print("\nbefore:")
