@@ -510,14 +510,18 @@ class Runner:
     def _collect_done(self) -> None:
         """(writer thread) The results of the futures done so far, fetched with one Client.gather
         (one round trip to the scheduler for all of them, where each fut.result() is one of its own),
-        then written one job at a time (:meth:`_on_done`)."""
+        then written one job at a time (:meth:`_on_done`; one that fails is logged, the others are
+        still written)."""
         with self._done_lock:
             batch = list(self._done)
             self._done.clear()
             self._collecting = False
         values = self._gather([fut for _, _, fut in batch if getattr(fut, "status", "") == "finished"])
         for job_id, case, fut in batch:
-            self._on_done(job_id, case, fut, values.get(id(fut), _ASK))
+            try:
+                self._on_done(job_id, case, fut, values.get(id(fut), _ASK))
+            except Exception:  # noqa: BLE001 - as _later's guard, but for one job of the batch
+                log.exception("writer: _on_done('%s', %d)", job_id, case)
 
     def _gather(self, futures: list) -> dict[int, Any]:
         """{id(future): its result} of finished futures, in one Client.gather; {} for fewer than two,

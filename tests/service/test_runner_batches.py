@@ -54,3 +54,32 @@ def test_a_result_that_finishes_alone_is_asked_of_its_future(tmp_path):
         assert runner.store.get(job["id"])["status"] == "succeeded"
     finally:
         close(runner)
+
+
+def test_a_result_that_cannot_be_written_leaves_the_others_of_its_batch_written(tmp_path, monkeypatch):
+    runner = make_runner(tmp_path / "jobs.sqlite3")
+    try:
+        runner.recover()
+        specs = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in (0.05, 0.06, 0.07)]
+        jobs = [new_job(runner.store, spec=spec) for spec in specs]
+        for job in jobs:
+            runner.submit(job)
+        futures = runner.client.submitted
+        write = runner._write_finished
+
+        def broken_for_the_first(job_id, state):  # an unexpected error while writing one job
+            if job_id == jobs[0]["id"]:
+                raise RuntimeError("a bug")
+            write(job_id, state)
+
+        monkeypatch.setattr(runner, "_write_finished", broken_for_the_first)
+        busy = threading.Event()
+        runner._writer.submit(busy.wait)
+        for fut in futures:
+            fut.finish(real_result(fut.spec_json))
+        busy.set()
+        flush(runner)
+        statuses = [runner.store.get(job["id"])["status"] for job in jobs]
+        assert statuses == ["queued", "succeeded", "succeeded"]  # the error stops its own job only
+    finally:
+        close(runner)
