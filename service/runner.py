@@ -120,8 +120,6 @@ class Runner:
         # Finished futures wait in _done for the writer thread, which collects the results of all
         # that have gathered with one Client.gather (see _collect).
         self._done: deque[tuple[str, int, Any]] = deque()
-        self._done_lock = threading.Lock()
-        self._collecting = False  # a collection is queued on the writer thread
         # What runs a case and what fits a sweep (settings.task / settings.fit: faults are injected there).
         self.task = resolve(settings.task)
         self.fit = resolve(settings.fit)
@@ -499,12 +497,9 @@ class Runner:
 
     def _collect(self, job_id: str, case: int, fut) -> None:
         """A case's future is done (called on the Dask client's event loop): queue it for the writer
-        thread, where :meth:`_collect_done` takes every future that has gathered meanwhile."""
-        with self._done_lock:
-            self._done.append((job_id, case, fut))
-            if self._collecting:
-                return
-            self._collecting = True
+        thread. The first collection there takes every future queued by then; the later ones, queued
+        with those futures, find none left."""
+        self._done.append((job_id, case, fut))
         self._later(self._collect_done)
 
     def _collect_done(self) -> None:
@@ -512,11 +507,10 @@ class Runner:
         (one round trip to the scheduler for all of them, where each fut.result() is one of its own),
         then written one job at a time (:meth:`_on_done`; one that fails is logged, the others are
         still written)."""
-        with self._done_lock:
-            batch = list(self._done)
-            self._done.clear()
-            self._collecting = False
-        values = self._gather([fut for _, _, fut in batch if getattr(fut, "status", "") == "finished"])
+        batch = []
+        while self._done:  # the writer thread is the one consumer: what it saw queued is there
+            batch.append(self._done.popleft())
+        values = self._gather([fut for _, _, fut in batch if fut.status == "finished"])
         for job_id, case, fut in batch:
             try:
                 self._on_done(job_id, case, fut, values.get(id(fut), _ASK))

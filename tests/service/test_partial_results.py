@@ -11,15 +11,8 @@ from __future__ import annotations
 import httpx
 import pytest
 from flexswim.service.store import JobStore
-from support.runners import close, flush, make_runner, new_job, real_result
+from support.runners import AMPLITUDES, close, flush, linear_sweep, make_runner, new_job, real_result
 from support.server import ENDLESS, _free_port, _start, _stop, _wait, _wait_healthy
-
-AMPLITUDES = (0.04, 0.06, 0.08, 0.10)
-
-
-def linear_sweep(store: JobStore) -> dict:
-    cases = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in AMPLITUDES]
-    return new_job(store, kind="sweep", cases=cases)
 
 
 def test_cancelling_a_sweep_keeps_the_finished_cases_fitted_with_their_figures(tmp_path):

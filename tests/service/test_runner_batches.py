@@ -6,17 +6,14 @@ from __future__ import annotations
 
 import threading
 
-from support.runners import close, flush, make_runner, new_job, real_result
-
-AMPLITUDES = (0.04, 0.06, 0.08, 0.10)
+from support.runners import close, flush, linear_sweep, make_runner, new_job, real_result
 
 
 def test_results_that_finish_together_are_gathered_at_once_and_written_in_full(tmp_path):
     runner = make_runner(tmp_path / "jobs.sqlite3")
     try:
         runner.recover()
-        cases = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in AMPLITUDES]
-        sweep = new_job(runner.store, kind="sweep", cases=cases)
+        sweep = linear_sweep(runner.store)
         single = new_job(runner.store, spec={"gait": {"amplitude": 0.07}, "numerics": {"method": "linear"}})
         runner.submit(sweep)
         runner.submit(single)
@@ -24,18 +21,17 @@ def test_results_that_finish_together_are_gathered_at_once_and_written_in_full(t
         assert len(futures) == 5
         busy = threading.Event()
         runner._writer.submit(busy.wait)  # the writer is busy while every case finishes
-        for fut in futures:
-            fut.finish(real_result(fut.spec_json))
+        results = [real_result(fut.spec_json) for fut in futures]
+        for fut, res in zip(futures, results, strict=True):
+            fut.finish(res)
         busy.set()
         flush(runner)
         assert runner.client.gathered == 5  # one gather of all five
         done, one = runner.store.get(sweep["id"]), runner.store.get(single["id"])
         assert done["status"] == one["status"] == "succeeded"
-        assert [c["A_star"] for c in done["result"]["cases"]] == [
-            real_result(f.spec_json)["A_star"] for f in futures[:4]
-        ]
+        assert [c["A_star"] for c in done["result"]["cases"]] == [r["A_star"] for r in results[:4]]
         assert done["result"]["fit"]["n_cases"] == 4
-        assert one["result"]["A_star"] == real_result(futures[4].spec_json)["A_star"]
+        assert one["result"]["A_star"] == results[4]["A_star"]
         assert one["started_at"] is not None and one["progress"] == 1.0
     finally:
         close(runner)
@@ -50,7 +46,7 @@ def test_a_result_that_finishes_alone_is_asked_of_its_future(tmp_path):
         (fut,) = runner.client.submitted
         fut.finish(real_result(fut.spec_json))
         flush(runner)
-        assert getattr(runner.client, "gathered", 0) == 0  # no gather for one future
+        assert runner.client.gathered == 0  # no gather for one future
         assert runner.store.get(job["id"])["status"] == "succeeded"
     finally:
         close(runner)

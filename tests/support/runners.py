@@ -13,6 +13,7 @@ from flexswim.service.settings import Settings
 from flexswim.service.store import JobStore
 
 LINEAR = {"numerics": {"method": "linear"}}
+AMPLITUDES = (0.04, 0.06, 0.08, 0.10)  # the cases of linear_sweep
 
 
 # -- a stand-in for the Dask client: records submissions, resolves futures on demand -----------------
@@ -50,6 +51,7 @@ class FakeClient:
 
     def __init__(self):
         self.submitted: list[FakeFuture] = []
+        self.gathered = 0  # futures whose results were asked for with gather
 
     def submit(self, fn, job_id, case, spec_json, *args, **kwargs) -> FakeFuture:
         fut = FakeFuture(job_id, case, spec_json)
@@ -60,7 +62,7 @@ class FakeClient:
         return [self.submit(fn, j, c, s) for j, c, s in zip(job_ids, cases, spec_jsons, strict=True)]
 
     def gather(self, futures: list[FakeFuture]) -> list[dict]:
-        self.gathered = getattr(self, "gathered", 0) + len(futures)
+        self.gathered += len(futures)
         return [f.result() for f in futures]
 
     def subscribe_topic(self, *args) -> None:
@@ -99,6 +101,12 @@ def new_job(store: JobStore, spec: dict | None = None, kind: str = "simulation",
     job, created = store.create(kind, body, job_key(body))
     assert created
     return job
+
+
+def linear_sweep(store: JobStore) -> dict:
+    """A sweep job of the linear method over AMPLITUDES, created in ``store``."""
+    cases = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in AMPLITUDES]
+    return new_job(store, kind="sweep", cases=cases)
 
 
 def expire_leases(db, job_id: str) -> None:
