@@ -438,15 +438,6 @@ class JobStore:
             )
             return {r[0] for r in cur.fetchall()}
 
-    def mark_running(self, job_id: str, server: str | None = None) -> bool:
-        """queued -> running (sets started_at); with ``server``, only while it holds the job's lease.
-        Attempts are counted by :meth:`claim`, not here."""
-        guard, args = _lease_guard(server)
-        return self._update(
-            f"UPDATE jobs SET status = 'running', started_at = ? WHERE id = ? AND status = 'queued' {guard}",
-            (_now(), job_id, *args),
-        )
-
     def mark_progress(self, job_id: str, progress: float, server: str | None = None) -> bool:
         """A queued or running job's progress, raised (never lowered), the job marked running (with
         started_at) if it was queued: one write per progress event. With ``server``, only while it

@@ -109,7 +109,7 @@ def test_an_empty_status_is_no_filter_and_an_unknown_one_is_422(http, app):
     for mass in (50.0, 60.0):
         body = normalise_body({"kind": "simulation", "spec": {"body": {"mass": mass}}}, app.state.settings)
         job, _ = store.create("simulation", body, f"key-{mass}")
-    store.mark_running(job["id"])
+    store.mark_progress(job["id"], 0.0)
     assert http.get("/v1/jobs", params={"status": ""}).json()["total"] == 2
     running = http.get("/v1/jobs", params={"status": "running"}).json()
     assert [j["id"] for j in running["items"]] == [job["id"]]

@@ -66,9 +66,9 @@ def test_of_two_servers_claiming_one_job_exactly_one_gets_it_and_one_attempt_is_
         assert b.claim(job["id"], "B", 30.0) is None
         assert b.claimable("B") == [] and a.claimable("A") == []  # held: nobody may claim it
         assert b.get(job["id"])["attempts"] == 1
-        assert b.mark_running(job["id"], "B") is False  # writes of a non-holder change nothing
+        assert b.mark_progress(job["id"], 0.0, "B") is False  # writes of a non-holder change nothing
         assert b.finish(job["id"], "succeeded", result={}, server="B") is False
-        assert a.mark_running(job["id"], "A") and a.get(job["id"])["status"] == "running"
+        assert a.mark_progress(job["id"], 0.0, "A") and a.get(job["id"])["status"] == "running"
     finally:
         a.close()
         b.close()
@@ -140,7 +140,7 @@ def test_a_job_that_was_running_through_max_attempts_is_failed_not_claimed(tmp_p
         job = new_job(store)
         for server in ("A", "B"):
             store.claim(job["id"], server, 30.0, max_attempts=2)
-            store.mark_running(job["id"], server)
+            store.mark_progress(job["id"], 0.0, server)
             expire_leases(store.path, job["id"])  # its server died while it ran
         job = store.claim(job["id"], "C", 30.0, max_attempts=2)
         assert job["status"] == "failed" and job["attempts"] == 2
@@ -231,7 +231,7 @@ def test_a_busy_port_fails_before_the_store_or_dask_is_touched(tmp_path, monkeyp
     db = tmp_path / "jobs.sqlite3"
     store = JobStore(db)
     job = new_job(store)
-    store.mark_running(job["id"])  # left running by a previous process
+    store.mark_progress(job["id"], 0.0)  # left running by a previous process
     before = store.get(job["id"])
     store.close()
     started = []

@@ -172,7 +172,7 @@ def test_restart_resubmits_unfinished_jobs(tmp_path):
     body = normalise_body({"kind": "simulation", "spec": spec})
     store = JobStore(tmp_path / "jobs.sqlite3")
     left, _ = store.create("simulation", body, job_key(body))
-    store.mark_running(left["id"])  # as if the service had died while it ran
+    store.mark_progress(left["id"], 0.0)  # as if the service had died while it ran
     store.close()
     port = _free_port()
     proc = _start(tmp_path / "jobs.sqlite3", port)

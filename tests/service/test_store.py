@@ -23,7 +23,7 @@ def test_the_active_count_follows_every_transition_and_is_recounted_at_opening(t
         other.lease_new_jobs("other")
         ids.append(other.create("simulation", {"n": 5}, "k5")[0]["id"])
         assert store.count_active() == other.count_active() == _counted(path) == 6
-        store.mark_running(ids[0])
+        store.mark_progress(ids[0], 0.0)
         store.mark_progress(ids[1], 0.5)  # queued -> running: still active
         assert store.count_active() == _counted(path) == 6
         store.finish(ids[0], "succeeded", result={"St": 0.3})
@@ -34,7 +34,7 @@ def test_the_active_count_follows_every_transition_and_is_recounted_at_opening(t
         assert store.delete(ids[0]) and not store.delete(ids[3])  # only ended jobs are deleted
         assert store.count_active() == _counted(path) == 3
         assert not store.requeue(ids[3])  # only a running job goes back to queued
-        store.mark_running(ids[4])
+        store.mark_progress(ids[4], 0.0)
         assert store.requeue(ids[4])  # running -> queued: still active
         assert store.count_active() == _counted(path) == 3
     finally:
