@@ -100,10 +100,11 @@ class JobBodyRoute(APIRoute):
             caller(request, settings)  # the caller first, as on every route (FastAPI reads bodies earlier)
             check_content_type(request)
             raw = await read_body(request, settings.max_body_bytes)
+            data = decode_json(raw)
             if len(raw) <= INLINE_VALIDATION_BYTES:
-                job = checked_job(decode_json(raw), settings)
+                job = checked_job(data, settings)
             else:
-                job = await run_in_threadpool(checked_job, decode_json(raw), settings)
+                job = await run_in_threadpool(checked_job, data, settings)
             return await handler(_ReadRequest(request, raw, job))
 
         return read_then_handle

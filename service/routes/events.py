@@ -8,7 +8,6 @@ from collections.abc import AsyncIterator
 
 from fastapi import APIRouter, Request
 from fastapi.responses import StreamingResponse
-from starlette.concurrency import run_in_threadpool
 
 from ..deps import JobDep, OwnerDep, StoreDep
 from ..problems import NOT_FOUND, UNAUTHORIZED
@@ -49,7 +48,7 @@ async def job_events(request: Request, job: JobDep, store: StoreDep, who: OwnerD
             if await request.is_disconnected():
                 return
             await asyncio.sleep(EVENTS_POLL)
-            now = await run_in_threadpool(store.get, job_id, who)
+            now = store.get(job_id, who)  # on the loop, as the job dependency reads (deps.py)
             if now is None:  # deleted meanwhile (only possible once finished)
                 return
             current = now
