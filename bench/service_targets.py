@@ -34,10 +34,12 @@ sys.path.insert(0, str(ROOT / "tests"))  # the test tools (tests/support)
 from support import loadtest  # noqa: E402
 from support.devcluster import ProcessCluster, free_port, start_service, wait_healthy  # noqa: E402
 
-SETUPS = {
-    "embedded cluster, httpx clients": ("embedded", "httpx"),
-    "embedded cluster, raw clients": ("embedded", "raw"),
-    "external scheduler, raw clients": ("external", "raw"),
+SETUPS = {  # label: (scheduler, client, runner)
+    "inline runner, embedded cluster, raw clients": ("embedded", "raw", "inline"),
+    "inline runner, external scheduler, raw clients": ("external", "raw", "inline"),
+    "runner process, embedded cluster, httpx clients": ("embedded", "httpx", "process"),
+    "runner process, embedded cluster, raw clients": ("embedded", "raw", "process"),
+    "runner process, external scheduler, raw clients": ("external", "raw", "process"),
 }
 
 
@@ -88,9 +90,9 @@ def _phases(url: str, api: psutil.Process, client: str, others: dict) -> dict:
     return out
 
 
-def run_setup(scheduler: str, client: str) -> dict:
+def run_setup(scheduler: str, client: str, runner: str) -> dict:
     with tempfile.TemporaryDirectory(prefix="flexswim-targets-") as tmp, contextlib.ExitStack() as stack:
-        env = {"FLEXSWIM_MAX_QUEUED": "5000"}
+        env = {"FLEXSWIM_MAX_QUEUED": "5000", "FLEXSWIM_RUNNER": runner}
         if scheduler == "external":
             cluster = stack.enter_context(ProcessCluster(workers=2, niceness=10))
             env["FLEXSWIM_SCHEDULER"] = cluster.address
@@ -100,13 +102,18 @@ def run_setup(scheduler: str, client: str) -> dict:
             url = f"http://127.0.0.1:{port}"
             wait_healthy(url, proc)
             api = psutil.Process(proc.pid)
+
+            def runner_procs() -> list[psutil.Process]:  # the runner process (none when inline)
+                return [c for c in api.children() if "flexswim.service.runner_process" in c.cmdline()]
+
+            others = {"runner process": runner_procs} if runner == "process" else {}
             if scheduler == "external":
-                others = {
-                    "workers": lambda: _tree([w.pid for w in cluster.workers]),
-                    "scheduler": lambda: _tree([cluster.scheduler.pid]),
-                }
-            else:  # the embedded cluster's nannies and workers are the API process's children
-                others = {"workers": lambda: api.children(recursive=True)}
+                others["workers"] = lambda: _tree([w.pid for w in cluster.workers])
+                others["scheduler"] = lambda: _tree([cluster.scheduler.pid])
+            elif runner == "process":  # the embedded cluster's nannies and workers: the runner's children
+                others["workers"] = lambda: [c for r in runner_procs() for c in r.children(recursive=True)]
+            else:  # ... or the API process's
+                others["workers"] = lambda: api.children(recursive=True)
             return _phases(url, api, client, others)
         finally:
             proc.terminate()
@@ -122,18 +129,26 @@ def cpu_table(results: dict) -> list[str]:
     """Where the CPU goes during the burst: ms of CPU per submission of each process group, and
     their sum against the two cores' capacity over the burst's wall time."""
     lines = [
-        "| set-up | API process | Dask workers (niceness +10) | external scheduler | load generator "
-        "| sum [ms/sub] | two cores' capacity [ms/sub] |",
-        "|---|---|---|---|---|---|---|",
+        "| set-up | API process | runner process | Dask workers (niceness +10) | external scheduler "
+        "| load generator | sum [ms/sub] | two cores' capacity [ms/sub] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label, r in results.items():
         b = r["burst"]
         other = b.get("other_cpu_ms", {})
-        parts = [b["api_cpu_ms"], other.get("workers", 0.0), other.get("scheduler", 0.0), b["client_cpu_ms"]]
-        sched = f"{other['scheduler']:.2f}" if "scheduler" in other else "(in the API process)"
+        parts = [
+            b["api_cpu_ms"],
+            other.get("runner process", 0.0),
+            other.get("workers", 0.0),
+            other.get("scheduler", 0.0),
+            b["client_cpu_ms"],
+        ]
+        home = "runner process" if "runner process" in other else "API process"
+        runner = f"{other['runner process']:.2f}" if "runner process" in other else "(in the API process)"
+        sched = f"{other['scheduler']:.2f}" if "scheduler" in other else f"(in the {home})"
         lines.append(
-            f"| {label} | {parts[0]:.2f} | {parts[1]:.2f} | {sched} | {parts[3]:.2f} | {sum(parts):.2f} "
-            f"| {2e3 / b['per_s']:.2f} |"
+            f"| {label} | {parts[0]:.2f} | {runner} | {parts[2]:.2f} | {sched} | {parts[4]:.2f} "
+            f"| {sum(parts):.2f} | {2e3 / b['per_s']:.2f} |"
         )
     return lines
 

@@ -21,6 +21,7 @@ from flexswim.fmu import __version__
 from . import problems
 from .routes import events, figures, health, jobs
 from .runner import Runner
+from .runner_process import RunnerProcess
 from .settings import Settings
 from .store import JobStore
 
@@ -33,7 +34,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     before this runs, so a busy port touches no job."""
     settings: Settings = app.state.settings
     store = JobStore(settings.db)
-    runner = Runner(store, settings)
+    runner = (RunnerProcess if settings.runner == "process" else Runner)(store, settings)
     await asyncio.to_thread(runner.start)
     app.state.store, app.state.runner = store, runner
     try:

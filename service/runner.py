@@ -294,6 +294,30 @@ class Runner:
             log.info("job %s: taken over (attempt %d)", job["id"], claimed["attempts"])
             self._run(claimed)
 
+    def claim_new(self) -> int:
+        """Claim and run the jobs created unclaimed (submitted through an API process that runs no jobs,
+        see :mod:`.runner_process`), oldest first, a batch per UPDATE; the number claimed. Nothing
+        while stopping, on a read-only store or while the scheduler is away (the heartbeat's
+        :meth:`recover` claims them later)."""
+        if self.store.read_only or self._closing or not self._registered:
+            return 0
+        if self.client is not None and self.client.status != "running":
+            return 0
+        claimed = 0
+        while True:
+            jobs = self.store.claim_new(self.server_id, self.settings.lease, DISPATCH_BATCH)
+            for job in jobs:
+                self._run(job)
+            claimed += len(jobs)
+            if len(jobs) < DISPATCH_BATCH or self._closing:
+                return claimed
+
+    def cancelled_elsewhere(self, job_id: str) -> None:
+        """Job ``job_id`` was cancelled in the store by another process (an API process that runs no
+        jobs): stop it now, as the next heartbeat would (its tasks told to stop, the finished cases of
+        a sweep added to its result). Nothing if this server does not run it."""
+        self._let_go(job_id)
+
     def workers(self) -> int:
         """Workers the scheduler knows of; 0 while it cannot be reached (answers within about 2 s)."""
         if self.client is None or self.client.status != "running":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import ipaddress
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -34,6 +34,12 @@ class Settings(BaseSettings):
     scheduler_file: Path | None = Field(
         None,
         description="JSON file a Dask scheduler wrote (dask scheduler --scheduler-file); not with scheduler",
+    )
+    runner: Literal["process", "inline"] = Field(
+        "process",
+        description="where jobs are run from: 'process', a child process of the API process (the API "
+        "process only accepts, stores and reads jobs, and stays responsive while jobs run); 'inline', "
+        "threads of the API process itself (one process, as in tests that look inside the runner)",
     )
     max_queued: int = Field(1000, ge=1, description="queued + running jobs before 503")
     max_body_bytes: int = Field(1_000_000, ge=1, description="request bodies above this get 413")

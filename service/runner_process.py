@@ -1,0 +1,271 @@
+"""The job runner in a process of its own (settings ``runner = "process"``, the default).
+
+The API process then only accepts, stores and reads jobs; everything else a job costs (the Dask
+client and, embedded, the scheduler, handing cases to Dask, collecting results, fitting sweeps,
+drawing figures) is done by a child process, so that neither slows the other's requests
+(docs/BENCHMARKS.md, "the runner in its own process"). The two share the job store and talk over
+the child's standard streams:
+
+- API -> runner (its stdin, one line each): ``n`` (jobs were created unclaimed: claim them) and
+  ``c <job id>`` (that job was cancelled in the store: stop its tasks now, within about one
+  simulated period, and keep a sweep's finished cases). End of file: stop (the API process is
+  shutting down, or has died: the runner then stops too, releasing its leases).
+- runner -> API (its stdout, one JSON line each): ``{"ready": true, "server": id}`` once it has
+  started, then ``{"workers": n, "dask": status}`` whenever that changes (read every second), which
+  ``GET /healthz`` answers from.
+
+The store stays the truth: a lost or late message delays a job (until the runner's next heartbeat,
+``lease/3`` s), never loses one. The runner is one server on the store like any other
+(:mod:`.runner`): it claims the jobs with leases, so several API processes, each with its runner,
+may share one store. If the runner process dies, the API process starts a new one (after 1 s, then
+2, 4 ... up to 30 s while it keeps failing), which takes over the jobs of the dead one at once (same
+host, its pid gone). Its output (logs) goes to the API process's standard error.
+
+Run as ``python -m flexswim.service.runner_process`` with the settings as JSON in the environment
+variable ``FLEXSWIM_RUNNER_SETTINGS`` (what :class:`RunnerProcess` does).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import IO
+
+from .settings import Settings
+from .store import JobStore
+
+log = logging.getLogger("flexswim.service")
+
+SETTINGS_ENV = "FLEXSWIM_RUNNER_SETTINGS"
+READY_TIMEOUT = 300.0  # the longest the API process waits for a runner to start [s]
+STATE_INTERVAL = 1.0  # the runner reads the Dask state this often [s]
+STOP_TIMEOUT = 60.0  # the longest a stop waits for the runner to release its leases [s]
+RESTART_DELAYS = (1.0, 2.0, 4.0, 8.0, 16.0, 30.0)  # before restarting a runner that died [s]
+
+
+class RunnerProcess:
+    """The API process's side: starts the runner process, tells it of new and cancelled jobs, keeps
+    its last reported Dask state, and starts it again if it dies. It stands in for :class:`.runner.
+    Runner` in the routes (submit, cancel, workers, dask_status), its store being the API process's."""
+
+    def __init__(self, store: JobStore, settings: Settings):
+        self.store, self.settings = store, settings
+        store.lease_new_jobs(None)  # created unclaimed: the runner process claims them
+        self.server_id: str | None = None  # the runner's, once it has said it is ready
+        self._proc: subprocess.Popen | None = None
+        self._state = {"workers": 0, "dask": "starting"}
+        self._closing = threading.Event()
+        self._write_lock = threading.Lock()
+        self._supervisor: threading.Thread | None = None
+
+    # -- life cycle --------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the runner process and wait until it is ready (its Dask cluster started, the
+        unfinished jobs taken over); RuntimeError if it exits before. Blocking: call it off the event
+        loop. From then on a thread watches it, and starts it again if it dies."""
+        out = self._spawn()
+        self._supervisor = threading.Thread(
+            target=self._supervise, args=(out,), name="flexswim-runner-process", daemon=True
+        )
+        self._supervisor.start()
+
+    def _spawn(self) -> IO[bytes]:
+        """A new runner process, ready: its stdout (the state lines) to read from."""
+        env = dict(os.environ, **{SETTINGS_ENV: self.settings.model_dump_json()})
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "flexswim.service.runner_process"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+        )
+        os.set_blocking(proc.stdin.fileno(), False)  # a notification never blocks a request
+        ready = _read_message(proc.stdout, READY_TIMEOUT)
+        if not ready or not ready.get("ready"):
+            proc.kill()
+            proc.wait()
+            raise RuntimeError(
+                f"the job runner process exited (status {proc.returncode}) before it was ready; "
+                "its log is above"
+            )
+        self.server_id, self._proc = ready["server"], proc
+        self._state = {"workers": 0, "dask": "running"}
+        log.info("job runner process %d started (server %s)", proc.pid, self.server_id)
+        return proc.stdout
+
+    def _supervise(self, out: IO[bytes]) -> None:
+        """Keep the last state the runner reports; when it dies (its stdout ends), start a new one."""
+        failures = 0
+        while True:
+            for line in out:
+                try:
+                    self._state = json.loads(line)
+                except ValueError:
+                    log.warning("job runner process: unreadable state line %r", line[:200])
+            proc = self._proc
+            code = proc.wait() if proc is not None else None
+            if self._closing.is_set():
+                return
+            self._state = {"workers": 0, "dask": "runner restarting"}
+            delay = RESTART_DELAYS[min(failures, len(RESTART_DELAYS) - 1)]
+            log.error("the job runner process exited (status %s); starting a new one in %g s", code, delay)
+            if self._closing.wait(delay):
+                return
+            try:
+                out = self._spawn()
+                failures = 0
+            except Exception as exc:  # noqa: BLE001 - tried again later; the jobs wait in the store
+                failures += 1
+                log.error("could not start a job runner process (%s)", exc)
+                out = iter(())
+
+    def stop(self) -> None:
+        """Tell the runner to stop (end of its stdin) and wait until it has released its leases (at
+        most STOP_TIMEOUT s, then it is killed: its jobs are then taken over when their leases expire,
+        or at once by a server on this host)."""
+        self._closing.set()
+        proc = self._proc
+        if proc is None:
+            return
+        try:
+            proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            proc.wait(timeout=STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            log.error("the job runner process did not stop within %g s: killed", STOP_TIMEOUT)
+            proc.kill()
+            proc.wait()
+        if self._supervisor is not None:
+            self._supervisor.join(timeout=5)
+
+    # -- what the routes ask -----------------------------------------------------------------------
+    def _tell(self, line: bytes) -> None:
+        """Write one message to the runner; dropped if it cannot take it now (not running, or 64 kB
+        of messages unread): it finds the job at its next heartbeat."""
+        proc = self._proc
+        if proc is None:
+            return
+        with self._write_lock:
+            try:
+                os.write(proc.stdin.fileno(), line)
+            except (BlockingIOError, BrokenPipeError, OSError, ValueError):
+                log.debug("job runner process: message %r not delivered", line)
+
+    def submit(self, job: dict) -> None:
+        """A job was created (unclaimed): the runner claims it."""
+        self._tell(b"n\n")
+
+    def cancel(self, job_id: str) -> bool:
+        """queued/running -> cancelled in the store (False if it had finished); the runner stops its
+        tasks and adds a sweep's finished cases to its result."""
+        if not self.store.finish(job_id, "cancelled", error="cancelled by request"):
+            return False
+        self._tell(f"c {job_id}\n".encode())
+        return True
+
+    def workers(self) -> int:
+        """Dask workers the scheduler knew of at the runner's last report (0 while it is away)."""
+        return int(self._state.get("workers", 0))
+
+    def dask_status(self) -> str:
+        """The runner's Dask client: 'running' when connected, 'runner restarting' while the runner
+        process is being started again."""
+        return str(self._state.get("dask", "none"))
+
+
+def _read_message(stream: IO[bytes], timeout: float) -> dict | None:
+    """The first JSON line of ``stream`` within ``timeout`` s; None if it ends first."""
+    box: list = []
+
+    def read() -> None:
+        box.append(stream.readline())
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    reader.join(timeout)
+    if not box or not box[0]:
+        return None
+    try:
+        return json.loads(box[0])
+    except ValueError:
+        return None
+
+
+# -- the runner process itself -----------------------------------------------------------------------
+def main() -> int:
+    """Run the jobs of the store until stdin ends (see the module's docstring)."""
+    from .runner import Runner
+
+    # The protocol owns the original stdout; anything printed goes to stderr with the logs.
+    channel = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s:     runner: %(message)s")
+    log.setLevel(logging.INFO)
+    # Ctrl-C in a terminal reaches every process of the group: the API process stops this one by
+    # closing its stdin, after its own shutdown. SIGTERM is a stop too.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_now)
+    settings = Settings(**json.loads(os.environ[SETTINGS_ENV]))
+    store = JobStore(settings.db)
+    runner = Runner(store, settings)
+    try:
+        runner.start()
+        channel.write(json.dumps({"ready": True, "server": runner.server_id}) + "\n")
+        threading.Thread(target=_report_state, args=(runner, channel), daemon=True).start()
+        _serve_messages(runner)
+    finally:
+        runner.stop()
+        store.close()
+    return 0
+
+
+def _stop_now(*_) -> None:
+    raise SystemExit(0)  # in the main thread, out of whatever it waits for; main's finally stops
+
+
+def _serve_messages(runner) -> None:
+    """Act on the API process's messages until its stdin ends; the messages that have arrived together
+    are acted on together (one claim for any number of new jobs)."""
+    pending = b""
+    while True:
+        data = os.read(0, 1 << 16)
+        if not data:
+            return
+        lines = (pending + data).split(b"\n")
+        pending = lines.pop()
+        new = False
+        for line in lines:
+            if line == b"n":
+                new = True
+            elif line.startswith(b"c "):
+                runner.cancelled_elsewhere(line[2:].decode())
+        if new:
+            try:
+                runner.claim_new()
+            except Exception:  # noqa: BLE001 - the heartbeat claims them later
+                log.exception("claiming new jobs")
+
+
+def _report_state(runner, channel: IO[str]) -> None:
+    """Every STATE_INTERVAL s: the Dask state, written when it has changed."""
+    last = None
+    while True:
+        state = {"workers": runner.workers(), "dask": runner.dask_status()}
+        if state != last:
+            try:
+                channel.write(json.dumps(state) + "\n")
+            except (OSError, ValueError):  # the API process is gone: stdin ends too
+                return
+            last = state
+        time.sleep(STATE_INTERVAL)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
