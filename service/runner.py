@@ -294,23 +294,13 @@ class Runner:
             log.info("job %s: taken over (attempt %d)", job["id"], claimed["attempts"])
             self._run(claimed)
 
-    def claim_new(self) -> int:
-        """Claim and run the jobs created unclaimed (submitted through an API process that runs no jobs,
-        see :mod:`.runner_process`), oldest first, a batch per UPDATE; the number claimed. Nothing
-        while stopping, on a read-only store or while the scheduler is away (the heartbeat's
-        :meth:`recover` claims them later)."""
-        if self.store.read_only or self._closing or not self._registered:
-            return 0
-        if self.client is not None and self.client.status != "running":
-            return 0
-        claimed = 0
-        while True:
-            jobs = self.store.claim_new(self.server_id, self.settings.lease, DISPATCH_BATCH)
-            for job in jobs:
-                self._run(job)
-            claimed += len(jobs)
-            if len(jobs) < DISPATCH_BATCH or self._closing:
-                return claimed
+    def run_held(self, ids: list[str]) -> None:
+        """Run those of the jobs ``ids`` that were created claimed by this server (through an API
+        process that runs no jobs, see :mod:`.runner_process`) and are not running here yet."""
+        if self.store.read_only or self._closing or not ids:
+            return
+        for job in self.store.held(ids, self.server_id):
+            self._run(job)
 
     def cancelled_elsewhere(self, job_id: str) -> None:
         """Job ``job_id`` was cancelled in the store by another process (an API process that runs no
@@ -357,6 +347,8 @@ class Runner:
         cases = [{"spec": body["spec"]}] if job["kind"] == "simulation" else body["cases"]
         state = _Running(job["kind"], cases)
         with self._lock:
+            if job["id"] in self._jobs:  # told twice (a takeover and a message): it runs once
+                return
             self._jobs[job["id"]] = state
         if self._dispatcher is None:
             self._dispatch([(job["id"], state)])

@@ -6,20 +6,23 @@ drawing figures) is done by a child process, so that neither slows the other's r
 (docs/BENCHMARKS.md, "the runner in its own process"). The two share the job store and talk over
 the child's standard streams:
 
-- API -> runner (its stdin, one line each): ``n`` (jobs were created unclaimed: claim them) and
-  ``c <job id>`` (that job was cancelled in the store: stop its tasks now, within about one
-  simulated period, and keep a sweep's finished cases). End of file: stop (the API process is
-  shutting down, or has died: the runner then stops too, releasing its leases).
+- API -> runner (its stdin, one line each): ``r <job id>`` (that job was created claimed by the
+  runner, as a job submitted through a server is: run it) and ``c <job id>`` (that job was cancelled
+  in the store: stop its tasks now, within about one simulated period, and keep a sweep's finished
+  cases). End of file: stop (the API process is shutting down, or has died: the runner then stops
+  too, releasing its leases). No message is dropped while the runner lives: one the pipe cannot take
+  at once (64 kB unread) waits in the API process for a sender thread.
 - runner -> API (its stdout, one JSON line each): ``{"ready": true, "server": id}`` once it has
   started, then ``{"workers": n, "dask": status}`` whenever that changes (read every second), which
   ``GET /healthz`` answers from.
 
-The store stays the truth: a lost or late message delays a job (until the runner's next heartbeat,
-``lease/3`` s), never loses one. The runner is one server on the store like any other
-(:mod:`.runner`): it claims the jobs with leases, so several API processes, each with its runner,
-may share one store. If the runner process dies, the API process starts a new one (after 1 s, then
-2, 4 ... up to 30 s while it keeps failing), which takes over the jobs of the dead one at once (same
-host, its pid gone). Its output (logs) goes to the API process's standard error.
+The store stays the truth. The runner is one server on the store like any other (:mod:`.runner`),
+holding its jobs by leases, so several API processes, each with its runner, may share one store,
+and a job submitted through one of them is run by its runner. If the runner process dies, the API
+process starts a new one (after 1 s, then 2, 4 ... up to 30 s while it keeps failing), which takes
+over the jobs of the dead one at once (same host, its pid gone): those running are run again, as
+after any server's death, and so are those submitted meanwhile (created claimed by the dead runner;
+one more attempt counted). Its output (logs) goes to the API process's standard error.
 
 Run as ``python -m flexswim.service.runner_process`` with the settings as JSON in the environment
 variable ``FLEXSWIM_RUNNER_SETTINGS`` (what :class:`RunnerProcess` does).
@@ -30,11 +33,13 @@ from __future__ import annotations
 import json
 import logging
 import os
+import select
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from typing import IO
 
 from .settings import Settings
@@ -56,13 +61,15 @@ class RunnerProcess:
 
     def __init__(self, store: JobStore, settings: Settings):
         self.store, self.settings = store, settings
-        store.lease_new_jobs(None)  # created unclaimed: the runner process claims them
         self.server_id: str | None = None  # the runner's, once it has said it is ready
         self._proc: subprocess.Popen | None = None
         self._state = {"workers": 0, "dask": "starting"}
         self._closing = threading.Event()
-        self._write_lock = threading.Lock()
         self._supervisor: threading.Thread | None = None
+        # Messages the pipe could not take at once, in order, for the sender thread.
+        self._write_lock = threading.Lock()
+        self._backlog: deque[bytes] = deque()
+        self._send_wake = threading.Event()
 
     # -- life cycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -74,6 +81,7 @@ class RunnerProcess:
             target=self._supervise, args=(out,), name="flexswim-runner-process", daemon=True
         )
         self._supervisor.start()
+        threading.Thread(target=self._send_backlog, name="flexswim-runner-sender", daemon=True).start()
 
     def _spawn(self) -> IO[bytes]:
         """A new runner process, ready: its stdout (the state lines) to read from."""
@@ -93,6 +101,9 @@ class RunnerProcess:
                 f"the job runner process exited (status {proc.returncode}) before it was ready; "
                 "its log is above"
             )
+        # Jobs submitted from here on are created claimed by this runner (as a server runs what is
+        # submitted to it: no other server takes them meanwhile, and claiming costs no second write).
+        self.store.lease_new_jobs(ready["server"], self.settings.lease)
         self.server_id, self._proc = ready["server"], proc
         self._state = {"workers": 0, "dask": "running"}
         log.info("job runner process %d started (server %s)", proc.pid, self.server_id)
@@ -129,6 +140,7 @@ class RunnerProcess:
         most STOP_TIMEOUT s, then it is killed: its jobs are then taken over when their leases expire,
         or at once by a server on this host)."""
         self._closing.set()
+        self._send_wake.set()
         proc = self._proc
         if proc is None:
             return
@@ -147,20 +159,45 @@ class RunnerProcess:
 
     # -- what the routes ask -----------------------------------------------------------------------
     def _tell(self, line: bytes) -> None:
-        """Write one message to the runner; dropped if it cannot take it now (not running, or 64 kB
-        of messages unread): it finds the job at its next heartbeat."""
+        """Send one message (shorter than PIPE_BUF: written whole or not at all) to the runner, without
+        waiting: if the pipe is full it waits, in order, for the sender thread. Nothing is sent to a
+        runner that has died: its jobs are in the store, and its successor takes them over."""
         proc = self._proc
         if proc is None:
             return
         with self._write_lock:
-            try:
-                os.write(proc.stdin.fileno(), line)
-            except (BlockingIOError, BrokenPipeError, OSError, ValueError):
-                log.debug("job runner process: message %r not delivered", line)
+            if not self._backlog:
+                try:
+                    os.write(proc.stdin.fileno(), line)
+                    return
+                except BlockingIOError:
+                    pass
+                except (OSError, ValueError):  # the runner has died (or is being stopped)
+                    return
+            self._backlog.append(line)
+        self._send_wake.set()
+
+    def _send_backlog(self) -> None:
+        """(sender thread) Write the messages that waited, in order, as the runner reads them."""
+        while not self._closing.is_set():
+            self._send_wake.wait()
+            self._send_wake.clear()
+            while self._backlog and not self._closing.is_set():
+                proc = self._proc
+                try:
+                    select.select([], [proc.stdin], [], 1.0)
+                    with self._write_lock:
+                        os.write(proc.stdin.fileno(), self._backlog[0])
+                        self._backlog.popleft()
+                except BlockingIOError:
+                    continue
+                except (OSError, ValueError):  # the runner has died: its successor takes the jobs
+                    with self._write_lock:
+                        self._backlog.clear()
 
     def submit(self, job: dict) -> None:
-        """A job was created (unclaimed): the runner claims it."""
-        self._tell(b"n\n")
+        """A job was created, claimed by the runner: it runs it."""
+        self._tell(f"r {job['id']}\n".encode())
 
     def cancel(self, job_id: str) -> bool:
         """queued/running -> cancelled in the store (False if it had finished); the runner stops its
@@ -231,8 +268,8 @@ def _stop_now(*_) -> None:
 
 
 def _serve_messages(runner) -> None:
-    """Act on the API process's messages until its stdin ends; the messages that have arrived together
-    are acted on together (one claim for any number of new jobs)."""
+    """Act on the API process's messages until its stdin ends; the jobs to run that arrived together
+    are read from the store together (one SELECT)."""
     pending = b""
     while True:
         data = os.read(0, 1 << 16)
@@ -240,17 +277,14 @@ def _serve_messages(runner) -> None:
             return
         lines = (pending + data).split(b"\n")
         pending = lines.pop()
-        new = False
+        run = [line[2:].decode() for line in lines if line.startswith(b"r ")]
+        try:  # a job already cancelled in the store is not queued any more: it does not run
+            runner.run_held(run)
+        except Exception:  # noqa: BLE001 - they are held: a restart of the runner runs them
+            log.exception("running %d new job(s)", len(run))
         for line in lines:
-            if line == b"n":
-                new = True
-            elif line.startswith(b"c "):
+            if line.startswith(b"c "):
                 runner.cancelled_elsewhere(line[2:].decode())
-        if new:
-            try:
-                runner.claim_new()
-            except Exception:  # noqa: BLE001 - the heartbeat claims them later
-                log.exception("claiming new jobs")
 
 
 def _report_state(runner, channel: IO[str]) -> None:

@@ -422,19 +422,16 @@ class JobStore:
             row = self._db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _row(row)
 
-    def claim_new(self, server: str, lease: float, limit: int = 1000) -> list[dict]:
-        """Take the lease of up to ``limit`` jobs created unclaimed (queued, no lease owner: submitted
-        through a process that runs no jobs, see :mod:`.runner_process`), oldest first, in one guarded
-        UPDATE; each gets one attempt counted. Returns them as they now are (oldest first); a job
-        another server claims first is not among them."""
-        with self._lock, self._db:
-            rows = self._db.execute(
-                "UPDATE jobs SET lease_owner = ?, lease_expires = ?, attempts = attempts + 1 "
-                "WHERE id IN (SELECT id FROM jobs WHERE status = 'queued' AND lease_owner = '' "
-                "ORDER BY created_at, id LIMIT ?) AND status = 'queued' AND lease_owner = '' RETURNING *",
-                (server, time.time() + lease, limit),
-            ).fetchall()
-        return sorted((_row(r) for r in rows), key=lambda j: (j["created_at"], j["id"]))
+    def held(self, ids: list[str], server: str) -> list[dict]:
+        """Those of the jobs ``ids`` that are queued and leased to ``server`` (oldest first): the jobs
+        created claimed by it, which it has yet to run."""
+        marks = ", ".join("?" * len(ids))
+        with self._lock:
+            q = (
+                f"SELECT * FROM jobs WHERE id IN ({marks}) AND lease_owner = ? AND status = 'queued' "
+                "ORDER BY created_at, id"
+            )
+            return [_row(r) for r in self._db.execute(q, (*ids, server)).fetchall()]
 
     def renew(self, server: str, lease: float) -> set[str]:
         """The heartbeat: extend ``server``'s leases of queued and running jobs to ``lease`` s from now

@@ -269,9 +269,14 @@ def _wait_status(http: httpx.Client, job_id: str, status: str, timeout: float = 
 
 
 def _server_of(db, pid: int) -> str:
+    """The server id of `flexswim serve` process ``pid``: that of its job runner (the runner process,
+    a child of it, by default; the process itself with runner = inline)."""
+    import psutil
+
+    pids = {pid, *(c.pid for c in psutil.Process(pid).children())}
     store = JobStore(db)
     try:
-        (server,) = [s["id"] for s in store.servers() if s["pid"] == pid]
+        (server,) = [s["id"] for s in store.servers() if s["pid"] in pids]
         return server
     finally:
         store.close()
