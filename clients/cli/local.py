@@ -305,14 +305,18 @@ def cmd_fmu_build(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    """flexswim serve: the REST service in this process (needs the 'service' extra)."""
+    """flexswim serve: the REST service (needs the 'service' extra), its job runner a child process
+    unless --runner inline."""
     try:
         import uvicorn
         from flexswim.service.app import create_app
         from flexswim.service.settings import Settings
     except ImportError as exc:  # fastapi, uvicorn and distributed are an optional dependency
         raise UsageError(f"serving needs the 'service' extra (pip install flexswim[service]): {exc}") from exc
-    given = {k: getattr(args, k) for k in ("host", "port", "db", "workers", "scheduler", "scheduler_file")}
+    given = {
+        k: getattr(args, k)
+        for k in ("host", "port", "db", "workers", "runner", "scheduler", "scheduler_file")
+    }
     try:
         settings = Settings(**{k: v for k, v in given.items() if v is not None})
     except ValidationError as exc:
@@ -361,8 +365,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
             JobStore(settings.db).close()
         except sqlite3.Error as exc:
             raise UsageError(f"--db {settings.db}: cannot open the job store ({exc})") from exc
-        # One process (no --reload): its embedded cluster belongs to it. Other `flexswim serve` processes
-        # may share the store: jobs are leased (flexswim.service.store), each runs once.
+        # One API process (no --reload) and its job runner (a child process by default), to which the
+        # embedded cluster belongs. Other `flexswim serve` processes may share the store: jobs are
+        # leased (flexswim.service.store), each runs once.
         config = uvicorn.Config(create_app(settings), log_level="info")
         uvicorn.Server(config).run(sockets=[sock])
     finally:

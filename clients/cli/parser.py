@@ -160,11 +160,20 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--write", action="store_true", help="store the new fit back into the file")
     f.set_defaults(func=local.cmd_fit)
 
-    v = sub.add_parser("serve", help="run the REST service (one process; settings also from FLEXSWIM_*)")
+    v = sub.add_parser(
+        "serve",
+        help="run the REST service (its job runner in a child process; settings also from FLEXSWIM_*)",
+    )
     v.add_argument("--host", help="address to bind (default 127.0.0.1; others need API keys)")
     v.add_argument("--port", type=int, help="port (default 8000)")
     v.add_argument("--db", type=Path, metavar="PATH", help="job store (default flexswim-jobs.sqlite3)")
     v.add_argument("--workers", type=int, help="embedded cluster size (default: the number of cores)")
+    v.add_argument(
+        "--runner",
+        choices=("process", "inline"),
+        help="where jobs are run from: a child process, which does all the Dask work off the API process "
+        "(process, the default), or threads of the API process (inline)",
+    )
     _add_scheduler_options(v)
     v.set_defaults(func=local.cmd_serve)
 
