@@ -1,9 +1,10 @@
 """The REST service (FastAPI), prefix /v1: the app factory and its lifespan.
 
-Run it with ``flexswim serve`` (one process: the embedded cluster and the store belong to it) or
-``uvicorn --factory flexswim.service.app:create_app``. The routes are in :mod:`.routes` (one module per
-concern), their dependencies in :mod:`.deps`, the job models in :mod:`.models`, the RFC 9457 errors in
-:mod:`.problems`, the job store in :mod:`.store`, the Dask orchestrator in :mod:`.runner` and the
+Run it with ``flexswim serve`` (the API process and, by default, its job runner in a child process,
+to which the embedded cluster belongs) or ``uvicorn --factory flexswim.service.app:create_app``. The
+routes are in :mod:`.routes` (one module per concern), their dependencies in :mod:`.deps`, the job
+models in :mod:`.models`, the RFC 9457 errors in :mod:`.problems`, the job store in :mod:`.store`, the
+Dask orchestrator in :mod:`.runner`, the runner's own process in :mod:`.runner_process` and the
 worker-side task in :mod:`.tasks`.
 """
 
@@ -28,10 +29,11 @@ from .store import JobStore
 
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Open the job store and start the runner (and its Dask cluster: about a second, off the event
-    loop; it takes over the unfinished jobs no live server holds a lease of, see :mod:`.runner`);
-    stop both at shutdown (the runner releases its leases). ``flexswim serve`` has bound its port
-    before this runs, so a busy port touches no job."""
+    """Open the job store and start the runner (settings.runner: a child process, or threads of
+    this one) and its Dask cluster: a few seconds, off the event loop; it takes over the unfinished
+    jobs no live server holds a lease of, see :mod:`.runner`. Stop both at shutdown (the runner
+    releases its leases). ``flexswim serve`` has bound its port before this runs, so a busy port
+    touches no job."""
     settings: Settings = app.state.settings
     store = JobStore(settings.db)
     runner = (RunnerProcess if settings.runner == "process" else Runner)(store, settings)

@@ -1,5 +1,7 @@
 """The routes' dependencies, as ``Annotated`` aliases: the settings, the job store and the runner of the
-app (made by :func:`.app.create_app` and its lifespan), the caller (API-key check) and the caller's job.
+app (made by :func:`.app.create_app` and its lifespan: the :class:`.runner_process.RunnerProcess` that
+speaks for the runner process, or the inline :class:`.runner.Runner`), the caller (API-key check) and
+the caller's job.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from fastapi import Depends, Request
 
 from .problems import Problem, shown
 from .runner import Runner
+from .runner_process import RunnerProcess
 from .settings import Settings
 from .store import JobStore
 
@@ -29,13 +32,13 @@ async def get_store(request: Request) -> JobStore:
     return request.app.state.store
 
 
-async def get_runner(request: Request) -> Runner:
+async def get_runner(request: Request) -> Runner | RunnerProcess:
     return request.app.state.runner
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[JobStore, Depends(get_store)]
-RunnerDep = Annotated[Runner, Depends(get_runner)]
+RunnerDep = Annotated[Runner | RunnerProcess, Depends(get_runner)]
 
 
 def caller(request: Request, settings: Settings) -> str:

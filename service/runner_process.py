@@ -85,7 +85,9 @@ class RunnerProcess:
 
     def _spawn(self) -> IO[bytes]:
         """A new runner process, ready: its stdout (the state lines) to read from."""
-        env = dict(os.environ, **{SETTINGS_ENV: self.settings.model_dump_json()})
+        # The runner listens on nothing and authenticates nobody: it gets no API keys.
+        given = self.settings.model_dump(mode="json", exclude={"api_keys"}) | {"host": "127.0.0.1"}
+        env = dict(os.environ, **{SETTINGS_ENV: json.dumps(given)})
         proc = subprocess.Popen(
             [sys.executable, "-m", "flexswim.service.runner_process"],
             stdin=subprocess.PIPE,
@@ -123,6 +125,7 @@ class RunnerProcess:
             if self._closing.is_set():
                 return
             self._state = {"workers": 0, "dask": "runner restarting"}
+            self._proc = None  # told nothing until its successor is ready
             delay = RESTART_DELAYS[min(failures, len(RESTART_DELAYS) - 1)]
             log.error("the job runner process exited (status %s); starting a new one in %g s", code, delay)
             if self._closing.wait(delay):
@@ -130,6 +133,8 @@ class RunnerProcess:
             try:
                 out = self._spawn()
                 failures = 0
+                if self._closing.is_set():  # stopped while it started: it stops too
+                    self._proc.stdin.close()
             except Exception as exc:  # noqa: BLE001 - tried again later; the jobs wait in the store
                 failures += 1
                 log.error("could not start a job runner process (%s)", exc)
@@ -184,6 +189,10 @@ class RunnerProcess:
             self._send_wake.clear()
             while self._backlog and not self._closing.is_set():
                 proc = self._proc
+                if proc is None:  # the runner died: its successor takes over its jobs from the store
+                    with self._write_lock:
+                        self._backlog.clear()
+                    break
                 try:
                     select.select([], [proc.stdin], [], 1.0)
                     with self._write_lock:

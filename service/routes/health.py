@@ -13,8 +13,10 @@ router = APIRouter()
 
 @router.get("/healthz")
 def healthz(store: StoreDep, runner: RunnerDep) -> dict:
-    """`workers`: Dask workers the scheduler knows of (0 while it cannot be reached); `dask`: the
-    client's connection; `store`: ok or read-only; `active_jobs`: queued and running jobs."""
+    """`workers`: Dask workers the scheduler knows of (0 while it cannot be reached; with the runner
+    process, as it last reported them, at most about a second ago); `dask`: the runner's Dask client
+    ('running' when connected; 'runner restarting' while a runner process that died is started
+    again); `store`: ok or read-only; `active_jobs`: queued and running jobs."""
     return {
         "status": "ok",
         "version": __version__,
