@@ -238,21 +238,34 @@ class JobStore:
         (pages a nearly full disk feels). None: created unclaimed, for any server to claim."""
         self._new_lease = None if server is None else (server, float(lease))
 
-    def create(self, kind: str, body: dict, key: str, owner: str = "") -> tuple[dict, bool]:
+    def create(
+        self, kind: str, body: dict, key: str, owner: str = "", max_active: int | None = None
+    ) -> tuple[dict | None, bool]:
         """Insert a queued job (claimed by the server of :meth:`lease_new_jobs`, if one was set), or
-        return the live (queued, running or succeeded) one with the same key: (job, created)."""
+        return the live (queued, running or succeeded) one with the same key: (job, created). With
+        ``max_active``, only while fewer jobs are queued or running, checked by the INSERT itself
+        (atomic, and no query of its own): (None, False) if there are that many already and no live
+        job has this key."""
         job_id = uuid.uuid4().hex
         server, expires, attempts = "", None, 0
         if self._new_lease is not None:
             server, expires, attempts = self._new_lease[0], time.time() + self._new_lease[1], 1
         text, created_at = json.dumps(body, allow_nan=False), _now()
+        values = (job_id, kind, text, key, owner, created_at, server, expires, attempts)
+        columns = "id, kind, status, body, key, owner, created_at, lease_owner, lease_expires, attempts"
         with self._lock, self._db:
-            cur = self._db.execute(
-                "INSERT OR IGNORE INTO jobs (id, kind, status, body, key, owner, created_at, "
-                "lease_owner, lease_expires, attempts) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?)",
-                (job_id, kind, text, key, owner, created_at, server, expires, attempts),
-            )
-            if cur.rowcount == 0:  # a live job has this key: answer it
+            if max_active is None:
+                cur = self._db.execute(
+                    f"INSERT OR IGNORE INTO jobs ({columns}) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?)",
+                    values,
+                )
+            else:
+                cur = self._db.execute(
+                    f"INSERT OR IGNORE INTO jobs ({columns}) SELECT ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ? "
+                    "WHERE (SELECT n FROM counts WHERE name = 'active') < ?",
+                    (*values, max_active),
+                )
+            if cur.rowcount == 0:  # a live job has this key (answer it), or the queue is full
                 row = self._db.execute(
                     f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key)
                 ).fetchone()

@@ -50,24 +50,24 @@ async def submit_job(
 
 def _accept(job: Job, who: str, store, runner, max_queued: int) -> tuple[dict, bool]:
     """(job, created): the live job this body names, or a new one, stored and dispatched. One
-    thread hop for the whole submission (the normalisation, the store's count and insert, the
-    hand-over to the runner's dispatcher), not one per step: each hop costs the event loop a wake-up
-    while both cores compute. The insert itself answers a body already live (INSERT OR IGNORE on
-    the live-key index), so no look-up precedes it unless the queue is full or the store read-only
-    (whose insert then fails with the store's own 503)."""
+    thread hop for the whole submission (the normalisation, the store's insert, the hand-over to the
+    runner), not one per step: each hop costs the event loop a wake-up while both cores compute. The
+    insert itself answers a body already live (INSERT OR IGNORE on the live-key index) and checks
+    the queue limit (against the count the store keeps), so a submission is one statement; a
+    read-only store answers a job it holds, and any other submission gets the store's own 503."""
     body = job.normalised()
     key = job_key(body)
-    if store.read_only or store.count_active() >= max_queued:  # these still answer a job they hold
+    if store.read_only:
         found = store.find(key, who)
         if found is not None:
             return found, False
-        if not store.read_only:
-            raise Problem(
-                503,
-                f"{max_queued} jobs queued or running; retry later",
-                headers={"Retry-After": str(RETRY_AFTER)},
-            )
-    found, created = store.create(body["kind"], body, key, who)  # or the live job with this key
+    found, created = store.create(body["kind"], body, key, who, max_active=max_queued)
+    if found is None:
+        raise Problem(
+            503,
+            f"{max_queued} jobs queued or running; retry later",
+            headers={"Retry-After": str(RETRY_AFTER)},
+        )
     if created:
         runner.submit(found)
     return found, created

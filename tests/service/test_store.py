@@ -76,3 +76,22 @@ def test_a_job_finished_before_its_first_progress_event_has_started_at_and_a_can
         assert dropped["started_at"] is None and dropped["finished_at"] is not None
     finally:
         store.close()
+
+
+def test_a_creation_over_the_queue_limit_is_refused_by_the_insert_itself(tmp_path):
+    path = tmp_path / "jobs.sqlite3"
+    store, other = JobStore(path), JobStore(path)  # the limit holds across servers on one store
+    try:
+        first = [store.create("simulation", {"n": i}, f"k{i}", max_active=3)[0] for i in range(2)]
+        assert other.create("simulation", {"n": 2}, "k2", max_active=3)[1] is True  # 3rd of 3
+        assert store.create("simulation", {"n": 3}, "k3", max_active=3) == (None, False)  # full
+        assert _counted(path) == 3
+        again, created = other.create("simulation", {"n": 0}, "k0", max_active=3)  # full, but live
+        assert not created and again["id"] == first[0]["id"]
+        store.finish(first[1]["id"], "succeeded", result={"St": 0.3})  # one ends: room for one
+        assert store.create("simulation", {"n": 3}, "k3", max_active=3)[1] is True
+        assert other.create("simulation", {"n": 4}, "k4", max_active=3) == (None, False)
+        assert _counted(path) == 3
+    finally:
+        store.close()
+        other.close()
