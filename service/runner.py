@@ -297,10 +297,11 @@ class Runner:
     def run_held(self, ids: list[str]) -> None:
         """Run those of the jobs ``ids`` that were created claimed by this server (through an API
         process that runs no jobs, see :mod:`.runner_process`) and are not running here yet."""
-        if self.store.read_only or self._closing or not ids:
+        if self.store.read_only or self._closing:
             return
-        for job in self.store.held(ids, self.server_id):
-            self._run(job)
+        for start in range(0, len(ids), 500):  # well within SQLite's limit on bound parameters
+            for job in self.store.held(ids[start : start + 500], self.server_id):
+                self._run(job)
 
     def cancelled_elsewhere(self, job_id: str) -> None:
         """Job ``job_id`` was cancelled in the store by another process (an API process that runs no

@@ -30,6 +30,7 @@ variable ``FLEXSWIM_RUNNER_SETTINGS`` (what :class:`RunnerProcess` does).
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import os
@@ -105,8 +106,10 @@ class RunnerProcess:
             )
         # Jobs submitted from here on are created claimed by this runner (as a server runs what is
         # submitted to it: no other server takes them meanwhile, and claiming costs no second write).
-        self.store.lease_new_jobs(ready["server"], self.settings.lease)
+        # Messages go to it first: a job created claimed by it is then always told to it, and one
+        # created claimed by its dead predecessor meanwhile is taken over from the store.
         self.server_id, self._proc = ready["server"], proc
+        self.store.lease_new_jobs(ready["server"], self.settings.lease)
         self._state = {"workers": 0, "dask": "running"}
         log.info("job runner process %d started (server %s)", proc.pid, self.server_id)
         return proc.stdout
@@ -286,11 +289,15 @@ def _serve_messages(runner) -> None:
             return
         lines = (pending + data).split(b"\n")
         pending = lines.pop()
+        # A job already cancelled in the store is not queued any more: it does not run.
         run = [line[2:].decode() for line in lines if line.startswith(b"r ")]
-        try:  # a job already cancelled in the store is not queued any more: it does not run
-            runner.run_held(run)
-        except Exception:  # noqa: BLE001 - they are held: a restart of the runner runs them
-            log.exception("running %d new job(s)", len(run))
+        for attempt in itertools.count():  # held by this runner, they run only if it reads them
+            try:
+                runner.run_held(run)
+                break
+            except Exception:  # noqa: BLE001 - a store error: tried again until it answers
+                log.exception("reading %d new job(s) from the store; trying again", len(run))
+                time.sleep(min(2.0**attempt, 30.0))
         for line in lines:
             if line.startswith(b"c "):
                 runner.cancelled_elsewhere(line[2:].decode())

@@ -52,12 +52,36 @@ def test_messages_a_full_pipe_cannot_take_wait_and_arrive_whole_in_order(tmp_pat
         while len(received) < len(expected) and time.monotonic() < deadline:
             received += os.read(fake.read_fd, 1 << 16)  # as the runner reads: the sender catches up
         assert received == expected
-        assert not link._backlog
+        _wait_for(lambda: not link._backlog, 5, "the sender to drop what it wrote")  # written, then dropped
     finally:
         link._closing.set()
         link._send_wake.set()
         sender.join(timeout=5)
         store.close()
+
+
+def test_the_runner_runs_each_job_created_claimed_by_it_once_and_no_cancelled_one(tmp_path):
+    from support.runners import close, make_runner, new_job
+
+    db = tmp_path / "jobs.sqlite3"
+    runner, api = make_runner(db), JobStore(db)  # the runner's connection and the API process's
+    try:
+        runner.recover()  # registers it, as its start does
+        api.lease_new_jobs(runner.server_id, 30.0)  # as RunnerProcess does once the runner is ready
+        jobs = [new_job(api, {"gait": {"amplitude": 0.01 + 1e-4 * i}, **LINEAR}) for i in range(620)]
+        ids = [j["id"] for j in jobs]
+        assert api.finish(ids[7], "cancelled")  # cancelled before the runner read its message
+        runner.run_held(ids)  # more than one SELECT's worth (500)
+        runner.run_held(ids[:3])  # told again: nothing new
+        for _ in range(100):  # the dispatcher thread hands them over
+            if len(runner.client.submitted) >= 619:
+                break
+            time.sleep(0.05)
+        submitted = [f.job_id for f in runner.client.submitted]
+        assert sorted(submitted) == sorted(set(ids) - {ids[7]})
+    finally:
+        close(runner)
+        api.close()
 
 
 def _runner_child(api_pid: int) -> psutil.Process:
