@@ -1,16 +1,18 @@
 """The service's latency and throughput targets, measured while the workers compute: status read
 p99 under 20 ms and submission p99 under 50 ms at 8 clients, and 300 submissions/s.
 
-Three set-ups, each a fresh `flexswim serve` on a fresh store with 2 workers at niceness +10:
-the embedded cluster (scheduler in the API process) with httpx clients and with the light raw
-HTTP/1.1 client of tests/support/loadtest.py, and an external `dask scheduler` process with the
-raw client. In each: 8 clients x 50 rounds of (submit a new small job, read its status), then a
+Five set-ups, each a fresh `flexswim serve` on a fresh store with 2 workers at niceness +10: the
+job runner inline (threads of the API process, `FLEXSWIM_RUNNER=inline`) or in its own process (the
+default), each with the embedded cluster (its scheduler in the runner) and with an external `dask
+scheduler` process, and with the light raw HTTP/1.1 client of tests/support/loadtest.py or httpx. In
+each: 8 clients x 50 rounds of (submit a new small job, read its status), then a
 burst of 1000 submissions; the jobs (about 20 ms of work each) keep both workers busy throughout.
 CPU seconds per request are read (psutil) for the load generator (this process), the API process,
-the Dask workers (the embedded cluster's processes, or the external ones) and the external scheduler,
-so the report shows who spends the two cores.
+the runner process, the Dask workers (the embedded cluster's processes, or the external ones) and
+the external scheduler, so the report shows who spends the two cores.
 
-    python bench/service_targets.py --json now.json [--compare before.json] [--label LABEL]
+    python bench/service_targets.py --json now.json [--compare before.json] [--only SETUP]
+        [--env FLEXSWIM_NAME=VALUE]
 
 ``--compare`` adds a before/now table from an earlier run's JSON (the same script on another tree);
 ``--median A.json B.json ...`` prints the median over such runs (no measurement).
@@ -90,9 +92,9 @@ def _phases(url: str, api: psutil.Process, client: str, others: dict) -> dict:
     return out
 
 
-def run_setup(scheduler: str, client: str, runner: str) -> dict:
+def run_setup(scheduler: str, client: str, runner: str, extra: dict | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="flexswim-targets-") as tmp, contextlib.ExitStack() as stack:
-        env = {"FLEXSWIM_MAX_QUEUED": "5000", "FLEXSWIM_RUNNER": runner}
+        env = {"FLEXSWIM_MAX_QUEUED": "5000", "FLEXSWIM_RUNNER": runner, **(extra or {})}
         if scheduler == "external":
             cluster = stack.enter_context(ProcessCluster(workers=2, niceness=10))
             env["FLEXSWIM_SCHEDULER"] = cluster.address
@@ -189,6 +191,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--compare", type=Path, help="an earlier run's JSON: print a before/now table")
     p.add_argument("--only", choices=list(SETUPS), action="append", help="run only these set-ups")
     p.add_argument("--median", type=Path, nargs="+", help="print the median of these runs' JSON and stop")
+    p.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="FLEXSWIM_NAME=VALUE",
+        help="a setting of every service started (repeatable), e.g. FLEXSWIM_ACCESS_LOG=1",
+    )
     a = p.parse_args(argv)
     if a.median:
         med = median_of([json.loads(f.read_text()) for f in a.median])
@@ -197,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             print("\nCPU per submission in the burst [ms]:")
             print("\n".join(cpu_table(med)))
         return 0
-    results = {label: run_setup(*SETUPS[label]) for label in (a.only or SETUPS)}
+    extra = dict(e.split("=", 1) for e in a.env)
+    results = {label: run_setup(*SETUPS[label], extra) for label in (a.only or SETUPS)}
     if a.json:
         a.json.write_text(json.dumps(results, indent=1))
     print("\n".join(table(results)))
