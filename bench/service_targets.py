@@ -26,6 +26,7 @@ import json
 import statistics
 import sys
 import tempfile
+from functools import partial
 from pathlib import Path
 
 import psutil
@@ -34,7 +35,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the test tools (tests/support)
 
 from support import loadtest  # noqa: E402
-from support.devcluster import ProcessCluster, free_port, start_service, wait_healthy  # noqa: E402
+from support.devcluster import (  # noqa: E402
+    ProcessCluster,
+    free_port,
+    runner_processes,
+    start_service,
+    wait_healthy,
+)
 
 SETUPS = {  # label: (scheduler, client, runner)
     "inline runner, embedded cluster, raw clients": ("embedded", "raw", "inline"),
@@ -105,9 +112,7 @@ def run_setup(scheduler: str, client: str, runner: str, extra: dict | None = Non
             wait_healthy(url, proc)
             api = psutil.Process(proc.pid)
 
-            def runner_procs() -> list[psutil.Process]:  # the runner process (none when inline)
-                return [c for c in api.children() if "flexswim.service.runner_process" in c.cmdline()]
-
+            runner_procs = partial(runner_processes, proc.pid)  # the runner process (none when inline)
             others = {"runner process": runner_procs} if runner == "process" else {}
             if scheduler == "external":
                 others["workers"] = lambda: _tree([w.pid for w in cluster.workers])

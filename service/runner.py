@@ -299,8 +299,9 @@ class Runner:
         process that runs no jobs, see :mod:`.runner_process`) and are not running here yet."""
         if self.store.read_only or self._closing:
             return
-        for start in range(0, len(ids), 500):  # well within SQLite's limit on bound parameters
-            for job in self.store.held(ids[start : start + 500], self.server_id):
+        step = 500  # ids per SELECT: well within SQLite's limit on bound parameters
+        for start in range(0, len(ids), step):
+            for job in self.store.held(ids[start : start + step], self.server_id):
                 self._run(job)
 
     def cancelled_elsewhere(self, job_id: str) -> None:
@@ -348,7 +349,7 @@ class Runner:
         cases = [{"spec": body["spec"]}] if job["kind"] == "simulation" else body["cases"]
         state = _Running(job["kind"], cases)
         with self._lock:
-            if job["id"] in self._jobs:  # told twice (a takeover and a message): it runs once
+            if job["id"] in self._jobs:  # told twice (run_held read again after an error): runs once
                 return
             self._jobs[job["id"]] = state
         if self._dispatcher is None:

@@ -254,17 +254,11 @@ class JobStore:
         values = (job_id, kind, text, key, owner, created_at, server, expires, attempts)
         columns = "id, kind, status, body, key, owner, created_at, lease_owner, lease_expires, attempts"
         with self._lock, self._db:
-            if max_active is None:
-                cur = self._db.execute(
-                    f"INSERT OR IGNORE INTO jobs ({columns}) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?)",
-                    values,
-                )
-            else:
-                cur = self._db.execute(
-                    f"INSERT OR IGNORE INTO jobs ({columns}) SELECT ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ? "
-                    "WHERE (SELECT n FROM counts WHERE name = 'active') < ?",
-                    (*values, max_active),
-                )
+            cur = self._db.execute(
+                f"INSERT OR IGNORE INTO jobs ({columns}) SELECT ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ? "
+                "WHERE ? IS NULL OR (SELECT n FROM counts WHERE name = 'active') < ?",
+                (*values, max_active, max_active),
+            )
             if cur.rowcount == 0:  # a live job has this key (answer it), or the queue is full
                 row = self._db.execute(
                     f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key)

@@ -20,8 +20,9 @@ import httpx
 import pytest
 from flexswim.service.models import job_key, normalise_body
 from flexswim.service.store import JobStore
+from support.devcluster import runner_processes
 from support.runners import LINEAR, close, expire_leases, flush, make_runner, new_job, real_result
-from support.server import FAST, _free_port, _log, _start, _stop, _wait, _wait_healthy
+from support.server import FAST, _free_port, _log, _start, _stop, _wait, _wait_healthy, wait_status
 
 # -- the store -----------------------------------------------------------------------------------------
 OLD_SCHEMA = """
@@ -257,23 +258,10 @@ def test_a_busy_port_fails_before_the_store_or_dask_is_touched(tmp_path, monkeyp
 LONG = {"panels": 10, "steps_per_period": 20, "max_periods": 90, "tolerance": 1e-12}
 
 
-def _wait_status(http: httpx.Client, job_id: str, status: str, timeout: float = 60.0) -> dict:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        job = http.get(f"/v1/jobs/{job_id}").json()
-        if job["status"] == status:
-            return job
-        assert job["status"] in ("queued", "running"), job
-        time.sleep(0.05)
-    raise TimeoutError(f"job {job_id} never {status}")
-
-
 def _server_of(db, pid: int) -> str:
     """The server id of `flexswim serve` process ``pid``: that of its job runner (the runner process,
     a child of it, by default; the process itself with runner = inline)."""
-    import psutil
-
-    pids = {pid, *(c.pid for c in psutil.Process(pid).children())}
+    pids = {pid, *(c.pid for c in runner_processes(pid))}
     store = JobStore(db)
     try:
         (server,) = [s["id"] for s in store.servers() if s["pid"] in pids]
@@ -298,7 +286,7 @@ def test_two_servers_on_one_store_run_a_running_job_once_and_both_answer(tmp_pat
         ):
             _wait_healthy(ha, a)
             job = ha.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": ENDLESS}}).json()
-            running = _wait_status(ha, job["id"], "running")
+            running = wait_status(ha, job["id"], "running")
             b = _start(db, pb, env=env, log=tmp_path / "b.log")  # a second server on the same store
             _wait_healthy(hb, b)
             other = hb.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
@@ -345,7 +333,7 @@ def test_the_job_of_a_killed_server_is_taken_over_by_the_other(tmp_path):
             _wait_healthy(ha, a)
             _wait_healthy(hb, b)
             job = ha.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": LONG}}).json()
-            _wait_status(hb, job["id"], "running")
+            wait_status(hb, job["id"], "running")
             children = psutil.Process(a.pid).children(recursive=True)
             os.kill(a.pid, signal.SIGKILL)  # server A dies with its workers: its lease is left behind
             a.wait(timeout=10)

@@ -11,14 +11,13 @@ import signal
 import threading
 import time
 
-import httpx
 import psutil
 import pytest
 from flexswim.service.runner_process import RunnerProcess
 from flexswim.service.settings import Settings
 from flexswim.service.store import JobStore
-from support.devcluster import free_port, start_service
-from support.server import ENDLESS, FAST, _log, _stop, _wait, _wait_healthy
+from support.devcluster import runner_processes
+from support.server import ENDLESS, FAST, _log, _wait, serving, wait_status
 
 LINEAR = {"numerics": {"method": "linear"}}
 
@@ -85,9 +84,7 @@ def test_the_runner_runs_each_job_created_claimed_by_it_once_and_no_cancelled_on
 
 
 def _runner_child(api_pid: int) -> psutil.Process:
-    (child,) = [
-        c for c in psutil.Process(api_pid).children() if "flexswim.service.runner_process" in c.cmdline()
-    ]
+    (child,) = runner_processes(api_pid)
     return child
 
 
@@ -104,35 +101,25 @@ def _wait_for(predicate, timeout: float, what: str):
 @pytest.mark.slow
 def test_a_killed_runner_process_is_restarted_and_takes_its_running_job_over(tmp_path):
     db = tmp_path / "jobs.sqlite3"
-    port = free_port()
-    proc = start_service(db, port, env={"FLEXSWIM_LEASE": "3"}, workers=1)
-    try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
-            _wait_healthy(http, proc)
-            long = {"numerics": dict(FAST, max_periods=90, tolerance=1e-12)}  # about 3 s of work
-            job = http.post("/v1/jobs", json={"kind": "simulation", "spec": long}).json()
-            _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["status"] == "running", 60, "running")
-            runner = _runner_child(proc.pid)
-            workers = runner.children(recursive=True)
-            runner.kill()  # the runner dies (as by the OOM killer); its cluster with it
-            for w in workers:
-                w.kill()
-            seen = _wait_for(
-                lambda: (h := http.get("/healthz").json())["dask"] == "runner restarting" and h,
-                10,
-                "restarting",
-            )
-            assert seen["workers"] == 0 and seen["status"] == "ok"  # the API process answers meanwhile
-            done = _wait(http, job["id"], timeout=120)
-            assert done["status"] == "succeeded", (done["error"], _log(proc)[-2000:])
-            assert _runner_child(proc.pid).pid != runner.pid
-            health = _wait_for(
-                lambda: (h := http.get("/healthz").json())["workers"] == 1 and h, 30, "a worker"
-            )
-            assert health["dask"] == "running"
-            assert "the job runner process exited" in _log(proc)
-    finally:
-        _stop(proc)
+    with serving(db, env={"FLEXSWIM_LEASE": "3"}) as (http, proc):
+        long = {"numerics": dict(FAST, max_periods=90, tolerance=1e-12)}  # about 3 s of work
+        job = http.post("/v1/jobs", json={"kind": "simulation", "spec": long}).json()
+        wait_status(http, job["id"], "running")
+        runner = _runner_child(proc.pid)
+        workers = runner.children(recursive=True)
+        runner.kill()  # the runner dies (as by the OOM killer); its cluster with it
+        for w in workers:
+            w.kill()
+        seen = _wait_for(
+            lambda: (h := http.get("/healthz").json())["dask"] == "runner restarting" and h, 10, "restarting"
+        )
+        assert seen["workers"] == 0 and seen["status"] == "ok"  # the API process answers meanwhile
+        done = _wait(http, job["id"], timeout=120)
+        assert done["status"] == "succeeded", (done["error"], _log(proc)[-2000:])
+        assert _runner_child(proc.pid).pid != runner.pid
+        health = _wait_for(lambda: (h := http.get("/healthz").json())["workers"] == 1 and h, 30, "a worker")
+        assert health["dask"] == "running"
+        assert "the job runner process exited" in _log(proc)
     store = JobStore(db)
     try:
         assert store.get(job["id"])["attempts"] == 2  # run by the first runner, then by its successor
@@ -143,20 +130,13 @@ def test_a_killed_runner_process_is_restarted_and_takes_its_running_job_over(tmp
 @pytest.mark.slow
 def test_the_runner_process_stops_with_its_api_process_and_releases_its_leases(tmp_path):
     db = tmp_path / "jobs.sqlite3"
-    port = free_port()
-    proc = start_service(db, port, workers=1)
-    try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
-            _wait_healthy(http, proc)
-            job = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": ENDLESS}}).json()
-            _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["status"] == "running", 60, "running")
-            runner = _runner_child(proc.pid)
-            os.kill(proc.pid, signal.SIGKILL)  # the API process dies: no shutdown of its own
-            proc.wait(timeout=10)
-            runner.wait(timeout=60)  # the end of its stdin stops the runner
-    finally:
-        if proc.poll() is None:
-            _stop(proc)
+    with serving(db) as (http, proc):
+        job = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": ENDLESS}}).json()
+        wait_status(http, job["id"], "running")
+        runner = _runner_child(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)  # the API process dies: no shutdown of its own
+        proc.wait(timeout=10)
+        runner.wait(timeout=60)  # the end of its stdin stops the runner
     store = JobStore(db)
     try:
         left = store.get(job["id"])
@@ -168,52 +148,36 @@ def test_the_runner_process_stops_with_its_api_process_and_releases_its_leases(t
 
 @pytest.mark.slow
 def test_a_sweep_cancelled_through_the_api_process_keeps_the_cases_its_runner_finished(tmp_path):
-    db = tmp_path / "jobs.sqlite3"
-    port = free_port()
-    proc = start_service(db, port, workers=2)  # the endless case cannot hold up the linear ones
-    try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
-            _wait_healthy(http, proc)
-            cases = [
-                {"gait": {"amplitude": 0.1}, **LINEAR},
-                {"gait": {"amplitude": 0.2}, **LINEAR},
-                {"numerics": ENDLESS},
-            ]
-            job = http.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
-            _wait_for(
-                lambda: http.get(f"/v1/jobs/{job['id']}").json()["progress"] >= 2 / 3, 60, "2 cases done"
-            )
-            cancelled = http.post(f"/v1/jobs/{job['id']}/cancel")
-            assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
-            # The runner adds the finished cases to the ended job, just after the cancellation.
-            result = _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["result"], 30, "its cases")
-            assert result["partial"] == {"cases_done": 2, "cases_total": 3}
-            assert sorted(c["case"] for c in result["cases"]) == [0, 1]
-            # Its endless case stopped: both workers are free for a new job at once.
-            other = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
-            assert _wait(http, other["id"], timeout=60)["status"] == "succeeded"
-    finally:
-        _stop(proc)
+    # Two workers: the endless case cannot hold up the linear ones.
+    with serving(tmp_path / "jobs.sqlite3", workers=2) as (http, _):
+        cases = [
+            {"gait": {"amplitude": 0.1}, **LINEAR},
+            {"gait": {"amplitude": 0.2}, **LINEAR},
+            {"numerics": ENDLESS},
+        ]
+        job = http.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
+        _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["progress"] >= 2 / 3, 60, "2 cases done")
+        cancelled = http.post(f"/v1/jobs/{job['id']}/cancel")
+        assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
+        # The runner adds the finished cases to the ended job, just after the cancellation.
+        result = _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["result"], 30, "its cases")
+        assert result["partial"] == {"cases_done": 2, "cases_total": 3}
+        assert sorted(c["case"] for c in result["cases"]) == [0, 1]
+        # Its endless case stopped: both workers are free for a new job at once.
+        other = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
+        assert _wait(http, other["id"], timeout=60)["status"] == "succeeded"
 
 
 @pytest.mark.slow
 def test_the_inline_runner_runs_a_job_in_the_api_process(tmp_path):
     db = tmp_path / "jobs.sqlite3"
-    port = free_port()
-    proc = start_service(db, port, env={"FLEXSWIM_RUNNER": "inline"}, workers=1)
-    try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
-            _wait_healthy(http, proc)
-            assert not [
-                c for c in psutil.Process(proc.pid).children() if "runner_process" in " ".join(c.cmdline())
-            ]
-            job = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
-            assert _wait(http, job["id"], timeout=60)["status"] == "succeeded"
-            store = JobStore(db)
-            try:
-                (server,) = store.servers()
-                assert server["pid"] == proc.pid and store.get(job["id"])["lease_owner"] == server["id"]
-            finally:
-                store.close()
-    finally:
-        _stop(proc)
+    with serving(db, env={"FLEXSWIM_RUNNER": "inline"}) as (http, proc):
+        assert runner_processes(proc.pid) == []
+        job = http.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}}).json()
+        assert _wait(http, job["id"], timeout=60)["status"] == "succeeded"
+        store = JobStore(db)
+        try:
+            (server,) = store.servers()
+            assert server["pid"] == proc.pid and store.get(job["id"])["lease_owner"] == server["id"]
+        finally:
+            store.close()

@@ -56,6 +56,14 @@ def start_service(
     return proc
 
 
+def runner_processes(api_pid: int) -> list:
+    """The job runner processes (psutil) of the `flexswim serve` process ``api_pid``: one by
+    default, none with the runner inline."""
+    import psutil
+
+    return [c for c in psutil.Process(api_pid).children() if "flexswim.service.runner_process" in c.cmdline()]
+
+
 def service_log(proc: subprocess.Popen) -> str:
     """What a service started by :func:`start_service` has written so far."""
     try:

@@ -33,17 +33,25 @@ def _wait_healthy(http: httpx.Client, proc: subprocess.Popen, timeout: float = 3
 
 
 @contextlib.contextmanager
-def live_server(db, timeout: float = 10.0) -> Iterator[httpx.Client]:
-    """A healthy `flexswim serve` (one worker, the store ``db``) on a free port, as an httpx client
-    of it; the server stops on exit."""
+def serving(db, env: dict | None = None, workers: int = 1, timeout: float = 10.0):
+    """A healthy `flexswim serve` (``workers`` workers, the store ``db``, the extra settings ``env``)
+    on a free port: (an httpx client of it, its process); the server stops on exit."""
     port = _free_port()
-    proc = _start(db, port)
+    proc = start_service(db, port, env=env, workers=workers)
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=timeout) as http:
             _wait_healthy(http, proc)
-            yield http
+            yield http, proc
     finally:
         _stop(proc)
+
+
+@contextlib.contextmanager
+def live_server(db, timeout: float = 10.0) -> Iterator[httpx.Client]:
+    """A healthy `flexswim serve` (one worker, the store ``db``) on a free port, as an httpx client
+    of it; the server stops on exit."""
+    with serving(db, timeout=timeout) as (http, _):
+        yield http
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -65,3 +73,15 @@ def _wait(
             return job
         time.sleep(0.1)
     raise TimeoutError(f"job {job_id} still {job['status']}")
+
+
+def wait_status(http: httpx.Client, job_id: str, status: str, timeout: float = 60.0) -> dict:
+    """The job once it has ``status``; it must stay queued or running until then."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        job = http.get(f"/v1/jobs/{job_id}").json()
+        if job["status"] == status:
+            return job
+        assert job["status"] in ("queued", "running"), job
+        time.sleep(0.05)
+    raise TimeoutError(f"job {job_id} never {status}")
