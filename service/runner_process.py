@@ -7,14 +7,16 @@ drawing figures) is done by a child process, so that neither slows the other's r
 the child's standard streams:
 
 - API -> runner (its stdin, one line each): ``r <job id>`` (that job was created claimed by the
-  runner, as a job submitted through a server is: run it) and ``c <job id>`` (that job was cancelled
-  in the store: stop its tasks now, within about one simulated period, and keep a sweep's finished
-  cases). End of file: stop (the API process is shutting down, or has died: the runner then stops
-  too, releasing its leases). No message is dropped while the runner lives: one the pipe cannot take
+  runner, as a job submitted through a server is: run it); ``x <n> <job id>`` (cancel that job, as
+  the inline runner does: a sweep's finished cases go into the cancelled job in the same write, its
+  running case stops within about one simulated period; answer request ``n``); ``c <job id>`` (that
+  job was cancelled in the store without the runner, which did not answer in time: stop it now).
+  End of file: stop (the API process is shutting down, or has died: the runner then stops too,
+  releasing its leases). No message is dropped while the runner lives: one the pipe cannot take
   at once (64 kB unread) waits in the API process for a sender thread.
 - runner -> API (its stdout, one JSON line each): ``{"ready": true, "server": id}`` once it has
   started, then ``{"workers": n, "dask": status}`` whenever that changes (read every second), which
-  ``GET /healthz`` answers from.
+  ``GET /healthz`` answers from, and ``{"reply": n, "ok": bool}`` to a cancellation.
 
 The store stays the truth. The runner is one server on the store like any other (:mod:`.runner`),
 holding its jobs by leases, so several API processes, each with its runner, may share one store,
@@ -53,6 +55,7 @@ READY_TIMEOUT = 300.0  # the longest the API process waits for a runner to start
 STATE_INTERVAL = 1.0  # the runner reads the Dask state this often [s]
 STOP_TIMEOUT = 60.0  # the longest a stop waits for the runner to release its leases [s]
 RESTART_DELAYS = (1.0, 2.0, 4.0, 8.0, 16.0, 30.0)  # before restarting a runner that died [s]
+CANCEL_TIMEOUT = 10.0  # the longest a cancellation waits for the runner's answer [s]
 
 
 class RunnerProcess:
@@ -71,6 +74,9 @@ class RunnerProcess:
         self._write_lock = threading.Lock()
         self._backlog: deque[bytes] = deque()
         self._send_wake = threading.Event()
+        # Cancellations waiting for the runner's answer: request number -> (answered, [ok]).
+        self._requests = itertools.count()
+        self._replies: dict[int, tuple[threading.Event, list]] = {}
 
     # -- life cycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -120,9 +126,17 @@ class RunnerProcess:
         while True:
             for line in out:
                 try:
-                    self._state = json.loads(line)
+                    message = json.loads(line)
                 except ValueError:
-                    log.warning("job runner process: unreadable state line %r", line[:200])
+                    log.warning("job runner process: unreadable line %r", line[:200])
+                    continue
+                if "reply" in message:
+                    waiting = self._replies.get(message["reply"])
+                    if waiting is not None:
+                        waiting[1].append(bool(message["ok"]))
+                        waiting[0].set()
+                else:
+                    self._state = message
             proc = self._proc
             code = proc.wait() if proc is not None else None
             if self._closing.is_set():
@@ -212,8 +226,20 @@ class RunnerProcess:
         self._tell(f"r {job['id']}\n".encode())
 
     def cancel(self, job_id: str) -> bool:
-        """queued/running -> cancelled in the store (False if it had finished); the runner stops its
-        tasks and adds a sweep's finished cases to its result."""
+        """queued/running -> cancelled (False if it had finished), by the runner, which stops its
+        tasks and writes a sweep's finished cases into the cancelled job at once. If the runner does
+        not answer within CANCEL_TIMEOUT s (or is being restarted), the job is cancelled in the store
+        here and the runner told to stop it (its finished cases are then added a moment later)."""
+        if self._proc is not None:
+            n = next(self._requests)
+            answered, ok = self._replies[n] = (threading.Event(), [])
+            try:
+                self._tell(f"x {n} {job_id}\n".encode())
+                if answered.wait(CANCEL_TIMEOUT):
+                    return ok[0]
+            finally:
+                self._replies.pop(n, None)
+            log.warning("job %s: the runner did not answer its cancellation; cancelled here", job_id)
         if not self.store.finish(job_id, "cancelled", error="cancelled by request"):
             return False
         self._tell(f"c {job_id}\n".encode())
@@ -264,11 +290,18 @@ def main() -> int:
     settings = Settings(**json.loads(os.environ[SETTINGS_ENV]))
     store = JobStore(settings.db)
     runner = Runner(store, settings)
+    lock = threading.Lock()
+
+    def say(message: dict) -> None:
+        """One line to the API process (from the message loop and the state thread)."""
+        with lock:
+            channel.write(json.dumps(message) + "\n")
+
     try:
         runner.start()
-        channel.write(json.dumps({"ready": True, "server": runner.server_id}) + "\n")
-        threading.Thread(target=_report_state, args=(runner, channel), daemon=True).start()
-        _serve_messages(runner)
+        say({"ready": True, "server": runner.server_id})
+        threading.Thread(target=_report_state, args=(runner, say), daemon=True).start()
+        _serve_messages(runner, say)
     finally:
         runner.stop()
         store.close()
@@ -279,7 +312,7 @@ def _stop_now(*_) -> None:
     raise SystemExit(0)  # in the main thread, out of whatever it waits for; main's finally stops
 
 
-def _serve_messages(runner) -> None:
+def _serve_messages(runner, say) -> None:
     """Act on the API process's messages until its stdin ends; the jobs to run that arrived together
     are read from the store together (one SELECT)."""
     pending = b""
@@ -299,18 +332,21 @@ def _serve_messages(runner) -> None:
                 log.exception("reading %d new job(s) from the store; trying again", len(run))
                 time.sleep(min(2.0**attempt, 30.0))
         for line in lines:
-            if line.startswith(b"c "):
+            if line.startswith(b"x "):
+                n, job_id = line[2:].decode().split(" ", 1)
+                say({"reply": int(n), "ok": runner.cancel(job_id)})
+            elif line.startswith(b"c "):
                 runner.cancelled_elsewhere(line[2:].decode())
 
 
-def _report_state(runner, channel: IO[str]) -> None:
+def _report_state(runner, say) -> None:
     """Every STATE_INTERVAL s: the Dask state, written when it has changed."""
     last = None
     while True:
         state = {"workers": runner.workers(), "dask": runner.dask_status()}
         if state != last:
             try:
-                channel.write(json.dumps(state) + "\n")
+                say(state)
             except (OSError, ValueError):  # the API process is gone: stdin ends too
                 return
             last = state

@@ -59,6 +59,26 @@ def test_messages_a_full_pipe_cannot_take_wait_and_arrive_whole_in_order(tmp_pat
         store.close()
 
 
+def test_a_cancellation_the_runner_does_not_answer_is_made_in_the_store_and_told_to_it(tmp_path, monkeypatch):
+    from flexswim.service import runner_process
+    from support.runners import new_job
+
+    monkeypatch.setattr(runner_process, "CANCEL_TIMEOUT", 0.2)
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    link = RunnerProcess(store, Settings(db=tmp_path / "jobs.sqlite3"))
+    link._proc = fake = _PipeProcess()  # a runner that reads nothing and answers nothing
+    try:
+        job = new_job(store)
+        assert link.cancel(job["id"]) is True
+        assert store.get(job["id"])["status"] == "cancelled"
+        sent = os.read(fake.read_fd, 1 << 16)
+        assert sent == f"x 0 {job['id']}\nc {job['id']}\n".encode()  # asked, then told
+        assert link.cancel(job["id"]) is False  # ended: a second cancellation changes nothing
+        assert not link._replies
+    finally:
+        store.close()
+
+
 def test_the_runner_runs_each_job_created_claimed_by_it_once_and_no_cancelled_one(tmp_path):
     from support.runners import close, make_runner, new_job
 
@@ -159,8 +179,8 @@ def test_a_sweep_cancelled_through_the_api_process_keeps_the_cases_its_runner_fi
         _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["progress"] >= 2 / 3, 60, "2 cases done")
         cancelled = http.post(f"/v1/jobs/{job['id']}/cancel")
         assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
-        # The runner adds the finished cases to the ended job, just after the cancellation.
-        result = _wait_for(lambda: http.get(f"/v1/jobs/{job['id']}").json()["result"], 30, "its cases")
+        # The runner cancelled it with its finished cases in the same write: the answer has them.
+        result = cancelled.json()["result"]
         assert result["partial"] == {"cases_done": 2, "cases_total": 3}
         assert sorted(c["case"] for c in result["cases"]) == [0, 1]
         # Its endless case stopped: both workers are free for a new job at once.
