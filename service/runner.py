@@ -341,6 +341,11 @@ class Runner:
             return
         self._run(claimed)
 
+    def submit_many(self, jobs: list[dict]) -> None:
+        """:meth:`submit` for each job, in order."""
+        for job in jobs:
+            self.submit(job)
+
     def _run(self, job: dict) -> None:
         """Submit the cases of a job this server has claimed: queued for the dispatcher thread (see
         :meth:`_dispatch`). If the scheduler cannot be reached, its cases are resubmitted when it is

@@ -181,7 +181,7 @@ class RunnerProcess:
 
     # -- what the routes ask -----------------------------------------------------------------------
     def _tell(self, line: bytes) -> None:
-        """Send one message (shorter than PIPE_BUF: written whole or not at all) to the runner, without
+        """Send messages (lines, PIPE_BUF bytes at most: written whole or not at all) to the runner, without
         waiting: if the pipe is full it waits, in order, for the sender thread. Nothing is sent to a
         runner that has died: its jobs are in the store, and its successor takes them over."""
         proc = self._proc
@@ -224,6 +224,13 @@ class RunnerProcess:
     def submit(self, job: dict) -> None:
         """A job was created, claimed by the runner: it runs it."""
         self._tell(f"r {job['id']}\n".encode())
+
+    def submit_many(self, jobs: list[dict]) -> None:
+        """:meth:`submit` for each job, in as few writes as the pipe takes whole (its atomic size)."""
+        lines = [f"r {job['id']}\n".encode() for job in jobs]
+        per_write = max(1, select.PIPE_BUF // max(len(line) for line in lines)) if lines else 1
+        for start in range(0, len(lines), per_write):
+            self._tell(b"".join(lines[start : start + per_write]))
 
     def cancel(self, job_id: str) -> bool:
         """queued/running -> cancelled (False if it had finished), by the runner, which stops its

@@ -246,26 +246,41 @@ class JobStore:
         ``max_active``, only while fewer jobs are queued or running, checked by the INSERT itself
         (atomic, and no query of its own): (None, False) if there are that many already and no live
         job has this key."""
-        job_id = uuid.uuid4().hex
+        return self.create_many([(kind, body, key, owner)], max_active)[0]
+
+    def create_many(
+        self, jobs: list[tuple[str, dict, str, str]], max_active: int | None = None
+    ) -> list[tuple[dict | None, bool]]:
+        """:meth:`create` for each (kind, body, key, owner) of ``jobs``, in order, in one transaction:
+        the write lock is taken once for them all (what a burst of submissions waits for, while the
+        runner writes results, is that lock). Each INSERT checks the queue limit as the ones before
+        it have left it, and a body given twice is created once (the second answers the first). All
+        or none: if the transaction fails, no job of ``jobs`` is created."""
         server, expires, attempts = "", None, 0
         if self._new_lease is not None:
             server, expires, attempts = self._new_lease[0], time.time() + self._new_lease[1], 1
-        text, created_at = json.dumps(body, allow_nan=False), _now()
-        values = (job_id, kind, text, key, owner, created_at, server, expires, attempts)
         columns = "id, kind, status, body, key, owner, created_at, lease_owner, lease_expires, attempts"
+        insert = (
+            f"INSERT OR IGNORE INTO jobs ({columns}) SELECT ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ? "
+            "WHERE ? IS NULL OR (SELECT n FROM counts WHERE name = 'active') < ?"
+        )
+        live = f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}"
+        texts = [json.dumps(body, allow_nan=False) for _, body, _, _ in jobs]  # before the lock
+        made: list[tuple | sqlite3.Row | None] = []  # per job: the values inserted, or the live row
         with self._lock, self._db:
-            cur = self._db.execute(
-                f"INSERT OR IGNORE INTO jobs ({columns}) SELECT ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ? "
-                "WHERE ? IS NULL OR (SELECT n FROM counts WHERE name = 'active') < ?",
-                (*values, max_active, max_active),
-            )
-            if cur.rowcount == 0:  # a live job has this key (answer it), or the queue is full
-                row = self._db.execute(
-                    f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key)
-                ).fetchone()
-                return _row(row), False
-        # Created: the row is what was inserted (no read back), the columns' defaults spelt out.
-        job = {
+            for (kind, _, key, owner), text in zip(jobs, texts, strict=True):
+                values = (uuid.uuid4().hex, kind, text, key, owner, _now(), server, expires, attempts)
+                if self._db.execute(insert, (*values, max_active, max_active)).rowcount:
+                    made.append(values)
+                else:  # a live job has this key (answer it), or the queue is full (None)
+                    made.append(self._db.execute(live, (owner, key)).fetchone())
+        return [(self._created(m), True) if isinstance(m, tuple) else (_row(m), False) for m in made]
+
+    @staticmethod
+    def _created(values: tuple) -> dict:
+        """A created job from the values inserted (no read back), the columns' defaults spelt out."""
+        job_id, kind, text, key, owner, created_at, server, expires, attempts = values
+        return {
             "id": job_id,
             "kind": kind,
             "status": "queued",
@@ -282,7 +297,6 @@ class JobStore:
             "lease_owner": server,
             "lease_expires": expires,
         }
-        return job, True
 
     def find(self, key: str, owner: str = "") -> dict | None:
         """The live job with this key, if any (failed and cancelled ones do not answer a resubmission)."""

@@ -7,6 +7,7 @@ processes, and the inline runner still serves. The live tests start real `flexsw
 from __future__ import annotations
 
 import os
+import select
 import signal
 import threading
 import time
@@ -56,6 +57,27 @@ def test_messages_a_full_pipe_cannot_take_wait_and_arrive_whole_in_order(tmp_pat
         link._closing.set()
         link._send_wake.set()
         sender.join(timeout=5)
+        store.close()
+
+
+def test_a_batch_of_new_jobs_is_told_in_writes_the_pipe_takes_whole(tmp_path):
+    # The intake tells the runner of a batch's jobs at once: as few writes as possible, each at most
+    # PIPE_BUF bytes (written whole or not at all) and made of whole lines, all of them in order.
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    link = RunnerProcess(store, Settings(db=tmp_path / "jobs.sqlite3"))
+    link._proc = fake = _PipeProcess()
+    writes: list[bytes] = []
+    told = link._tell
+    link._tell = lambda data: (writes.append(data), told(data))
+    try:
+        ids = [f"{i:032x}" for i in range(300)]  # 300 x 35 bytes: 3 writes of at most 117 lines
+        link.submit_many([{"id": i} for i in ids])
+        assert [len(w) for w in writes] == [117 * 35, 117 * 35, 66 * 35]
+        assert all(len(w) <= select.PIPE_BUF and w.endswith(b"\n") for w in writes)
+        assert os.read(fake.read_fd, 1 << 16) == b"".join(f"r {i}\n".encode() for i in ids)
+        link.submit_many([])
+        assert len(writes) == 3  # nothing to tell: no write
+    finally:
         store.close()
 
 
