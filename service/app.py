@@ -3,9 +3,9 @@
 Run it with ``flexswim serve`` (the API process and, by default, its job runner in a child process,
 to which the embedded cluster belongs) or ``uvicorn --factory flexswim.service.app:create_app``. The
 routes are in :mod:`.routes` (one module per concern), their dependencies in :mod:`.deps`, the job
-models in :mod:`.models`, the RFC 9457 errors in :mod:`.problems`, the job store in :mod:`.store`, the
-Dask orchestrator in :mod:`.runner`, the runner's own process in :mod:`.runner_process` and the
-worker-side task in :mod:`.tasks`.
+models in :mod:`.models`, the RFC 9457 errors in :mod:`.problems`, the job store in :mod:`.store`
+(submissions stored in batches by :mod:`.intake`), the Dask orchestrator in :mod:`.runner`, the
+runner's own process in :mod:`.runner_process` and the worker-side task in :mod:`.tasks`.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from fastapi_offline import FastAPIOffline
 from flexswim.fmu import __version__
 
 from . import problems
+from .intake import Intake
 from .routes import events, figures, health, jobs
 from .runner import Runner
 from .runner_process import RunnerProcess
@@ -32,16 +33,20 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     """Open the job store and start the runner (settings.runner: a child process, or threads of
     this one) and its Dask cluster: a few seconds, off the event loop; it takes over the unfinished
     jobs no live server holds a lease of, see :mod:`.runner`. Stop both at shutdown (the runner
-    releases its leases). ``flexswim serve`` has bound its port before this runs, so a busy port
+    releases its leases). Submissions are stored by the intake's thread (:mod:`.intake`), in
+    batches. ``flexswim serve`` has bound its port before this runs, so a busy port
     touches no job."""
     settings: Settings = app.state.settings
     store = JobStore(settings.db)
     runner = (RunnerProcess if settings.runner == "process" else Runner)(store, settings)
     await asyncio.to_thread(runner.start)
-    app.state.store, app.state.runner = store, runner
+    intake = Intake(store, runner, settings.max_queued)
+    intake.start()
+    app.state.store, app.state.runner, app.state.intake = store, runner, intake
     try:
         yield
     finally:
+        await asyncio.to_thread(intake.stop)  # every submission waiting is answered first
         await asyncio.to_thread(runner.stop)
         store.close()
 

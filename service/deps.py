@@ -1,7 +1,7 @@
-"""The routes' dependencies, as ``Annotated`` aliases: the settings, the job store and the runner of the
-app (made by :func:`.app.create_app` and its lifespan: the :class:`.runner_process.RunnerProcess` that
-speaks for the runner process, or the inline :class:`.runner.Runner`), the caller (API-key check) and
-the caller's job.
+"""The routes' dependencies, as ``Annotated`` aliases: the settings, the job store, the runner and
+the submissions' intake of the app (made by :func:`.app.create_app` and its lifespan: the runner is
+the :class:`.runner_process.RunnerProcess` that speaks for the runner process, or the inline
+:class:`.runner.Runner`), the caller (API-key check) and the caller's job.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
+from .intake import Intake
 from .problems import Problem, shown
 from .runner import Runner
 from .runner_process import RunnerProcess
@@ -36,9 +37,14 @@ async def get_runner(request: Request) -> Runner | RunnerProcess:
     return request.app.state.runner
 
 
+async def get_intake(request: Request) -> Intake:
+    return request.app.state.intake
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[JobStore, Depends(get_store)]
 RunnerDep = Annotated[Runner | RunnerProcess, Depends(get_runner)]
+IntakeDep = Annotated[Intake, Depends(get_intake)]
 
 
 def caller(request: Request, settings: Settings) -> str:

@@ -8,12 +8,11 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Body, Query, Response
 from fastapi.responses import JSONResponse
-from starlette.concurrency import run_in_threadpool
 
 from ..body import JobBodyRoute
-from ..deps import JobDep, OwnerDep, RunnerDep, SettingsDep, StoreDep
-from ..models import MAX_LIMIT, MAX_OFFSET, Job, JobBody, JobDocument, JobList, job_document, job_key
-from ..problems import INVALID, NOT_FOUND, RETRY_AFTER, UNAUTHORIZED, UNAVAILABLE, Problem, problem_doc
+from ..deps import IntakeDep, JobDep, OwnerDep, RunnerDep, StoreDep
+from ..models import MAX_LIMIT, MAX_OFFSET, JobBody, JobDocument, JobList, job_document
+from ..problems import INVALID, NOT_FOUND, UNAUTHORIZED, UNAVAILABLE, Problem, problem_doc
 from ..store import STATUSES
 
 router = APIRouter(prefix="/v1/jobs", route_class=JobBodyRoute)
@@ -37,40 +36,16 @@ router = APIRouter(prefix="/v1/jobs", route_class=JobBodyRoute)
 async def submit_job(
     job: Annotated[JobBody, Body(description="a simulation, a preset sweep or a sweep of cases")],
     who: OwnerDep,
-    store: StoreDep,
-    runner: RunnerDep,
-    settings: SettingsDep,
+    intake: IntakeDep,
 ) -> JSONResponse:
     """Accept a job (202, `Location: /v1/jobs/{id}`). The same body, with defaults spelt out or not,
-    answers the job it named before (`deduplicated`: true) unless that one failed or was cancelled."""
-    found, created = await run_in_threadpool(_accept, job, who, store, runner, settings.max_queued)
+    answers the job it named before (`deduplicated`: true) unless that one failed or was cancelled.
+    The job is stored (with the submissions that arrived meanwhile, in one transaction: see
+    :mod:`..intake`) and handed to the runner before the answer; a read-only store answers the jobs
+    it holds, any other submission gets the store's own 503."""
+    found, created = await intake.submit(job, who)
     doc = job_document(found) | {"deduplicated": not created}
     return JSONResponse(doc, status_code=202, headers={"Location": f"/v1/jobs/{found['id']}"})
-
-
-def _accept(job: Job, who: str, store, runner, max_queued: int) -> tuple[dict, bool]:
-    """(job, created): the live job this body names, or a new one, stored and dispatched. One
-    thread hop for the whole submission (the normalisation, the store's insert, the hand-over to the
-    runner), not one per step: each hop costs the event loop a wake-up while both cores compute. The
-    insert itself answers a body already live (INSERT OR IGNORE on the live-key index) and checks
-    the queue limit (against the count the store keeps), so a submission is one statement; a
-    read-only store answers a job it holds, and any other submission gets the store's own 503."""
-    body = job.normalised()
-    key = job_key(body)
-    if store.read_only:
-        found = store.find(key, who)
-        if found is not None:
-            return found, False
-    found, created = store.create(body["kind"], body, key, who, max_active=max_queued)
-    if found is None:
-        raise Problem(
-            503,
-            f"{max_queued} jobs queued or running; retry later",
-            headers={"Retry-After": str(RETRY_AFTER)},
-        )
-    if created:
-        runner.submit(found)
-    return found, created
 
 
 @router.get("", response_model=JobList, responses={**UNAUTHORIZED, **INVALID})

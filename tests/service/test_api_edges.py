@@ -24,6 +24,7 @@ import pytest
 from fastapi.testclient import TestClient
 from flexswim.fmu.studies.presets import load_sweep_file
 from flexswim.service.app import create_app
+from flexswim.service.intake import Intake
 from flexswim.service.models import MAX_OFFSET, normalise_body
 from flexswim.service.settings import Settings
 from flexswim.service.store import JobStore
@@ -42,6 +43,9 @@ class StubRunner:
     def submit(self, job: dict) -> None:
         self.submitted.append(job)
 
+    def submit_many(self, jobs: list[dict]) -> None:
+        self.submitted.extend(jobs)
+
     def cancel(self, job_id: str) -> bool:
         return False
 
@@ -56,7 +60,10 @@ class StubRunner:
 def app(tmp_path):
     app = create_app(Settings(db=tmp_path / "jobs.sqlite3", max_cases=6, max_panels=50))
     app.state.store, app.state.runner = JobStore(tmp_path / "jobs.sqlite3"), StubRunner()
+    app.state.intake = Intake(app.state.store, app.state.runner, None)
+    app.state.intake.start()
     yield app
+    app.state.intake.stop()
     app.state.store.close()
 
 
