@@ -30,7 +30,9 @@ router = APIRouter(prefix="/v1/jobs", route_class=JobBodyRoute)
             "invalid body, or numerics or cases over this service's limits (settings max_panels, "
             "max_steps_per_period, max_periods, max_cases); `errors` names each field"
         ),
-        503: problem_doc("queue full (max_queued) or the store cannot write; see Retry-After"),
+        503: problem_doc(
+            "queue full (max_queued), the service stopping, or the store cannot write; see Retry-After"
+        ),
     },
 )
 async def submit_job(
