@@ -147,23 +147,30 @@ def test_stopping_answers_every_submission_waiting_and_refuses_later_ones(store)
     intake = Intake(store, _Runner(), None)
     intake.start()
 
-    async def main() -> tuple[list, object]:
+    async def main() -> tuple[list, bool, object]:
         store._lock.acquire()
-        tasks = [asyncio.ensure_future(intake.submit(_job(0.1 + 0.01 * i), "")) for i in range(5)]
-        await asyncio.sleep(0.1)
+        tasks = [asyncio.ensure_future(intake.submit(_job(0.1), ""))]
+        for _ in range(1000):  # until the intake has taken the first one and waits for the store
+            if store.batches:
+                break
+            await asyncio.sleep(0.01)
+        tasks += [asyncio.ensure_future(intake.submit(_job(0.11 + 0.01 * i), "")) for i in range(4)]
+        await asyncio.sleep(0.1)  # four more wait in the queue
         stopping = threading.Thread(target=intake.stop)
-        stopping.start()  # waits for the batches held up by the lock
+        stopping.start()  # asked to stop with a batch still to take
         await asyncio.sleep(0.1)
         store._lock.release()
         answers = await asyncio.gather(*tasks, return_exceptions=True)
-        await asyncio.to_thread(stopping.join)
+        await asyncio.to_thread(stopping.join, 10)
         try:
             await intake.submit(_job(0.25), "")
         except Problem as exc:
-            return answers, exc
-        return answers, None
+            return answers, stopping.is_alive(), exc
+        return answers, stopping.is_alive(), None
 
-    answers, late = asyncio.run(main())
+    answers, still_stopping, late = asyncio.run(main())
     assert [a[1] for a in answers] == [True] * 5
+    assert store.batches == [1, 4]
     assert store.list()[1] == 5
+    assert not still_stopping  # the intake's thread ended once nothing was left to answer
     assert isinstance(late, Problem) and late.status == 503 and "stopping" in late.detail
