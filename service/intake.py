@@ -137,7 +137,7 @@ class Intake:
         if created:
             try:
                 self.runner.submit_many(created)
-            except Exception:  # noqa: BLE001 - stored: the runner (or its successor) finds them there
+            except Exception:  # noqa: BLE001 - stored, so answered; a dead runner's successor takes them
                 log.exception("intake: telling the runner of %d new jobs", len(created))
         return answers
 
