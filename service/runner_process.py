@@ -60,8 +60,9 @@ CANCEL_TIMEOUT = 10.0  # the longest a cancellation waits for the runner's answe
 
 class RunnerProcess:
     """The API process's side: starts the runner process, tells it of new and cancelled jobs, keeps
-    its last reported Dask state, and starts it again if it dies. It stands in for :class:`.runner.
-    Runner` in the routes (submit, cancel, workers, dask_status), its store being the API process's."""
+    its last reported Dask state, and starts it again if it dies. It stands in for
+    :class:`.runner.Runner` in the routes and the intake (submit_many, cancel, workers,
+    dask_status), its store being the API process's."""
 
     def __init__(self, store: JobStore, settings: Settings):
         self.store, self.settings = store, settings
@@ -221,12 +222,9 @@ class RunnerProcess:
                     with self._write_lock:
                         self._backlog.clear()
 
-    def submit(self, job: dict) -> None:
-        """A job was created, claimed by the runner: it runs it."""
-        self._tell(f"r {job['id']}\n".encode())
-
     def submit_many(self, jobs: list[dict]) -> None:
-        """:meth:`submit` for each job, in as few writes as the pipe takes whole (its atomic size)."""
+        """Jobs were created, claimed by the runner: it runs them. Told in as few writes as the pipe
+        takes whole (its atomic size)."""
         lines = [f"r {job['id']}\n".encode() for job in jobs]
         per_write = max(1, select.PIPE_BUF // max(len(line) for line in lines)) if lines else 1
         for start in range(0, len(lines), per_write):

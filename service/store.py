@@ -100,6 +100,8 @@ _ADDED_COLUMNS = {
 # No index on lease_owner: the lease queries look at queued and running jobs only, which the status
 # index finds, and every index is pages more to write per claim (a nearly full disk feels them).
 LIVE = "status IN ('queued', 'running', 'succeeded')"
+# The live job of an owner with a key: what a resubmission of its body answers.
+LIVE_BY_KEY = f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}"
 
 
 def _now() -> str:
@@ -264,7 +266,6 @@ class JobStore:
             f"INSERT OR IGNORE INTO jobs ({columns}) SELECT ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ? "
             "WHERE ? IS NULL OR (SELECT n FROM counts WHERE name = 'active') < ?"
         )
-        live = f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}"
         texts = [json.dumps(body, allow_nan=False) for _, body, _, _ in jobs]  # before the lock
         made: list[tuple | sqlite3.Row | None] = []  # per job: the values inserted, or the live row
         with self._lock, self._db:
@@ -273,7 +274,7 @@ class JobStore:
                 if self._db.execute(insert, (*values, max_active, max_active)).rowcount:
                     made.append(values)
                 else:  # a live job has this key (answer it), or the queue is full (None)
-                    made.append(self._db.execute(live, (owner, key)).fetchone())
+                    made.append(self._db.execute(LIVE_BY_KEY, (owner, key)).fetchone())
         return [(self._created(m), True) if isinstance(m, tuple) else (_row(m), False) for m in made]
 
     @staticmethod
@@ -301,7 +302,7 @@ class JobStore:
     def find(self, key: str, owner: str = "") -> dict | None:
         """The live job with this key, if any (failed and cancelled ones do not answer a resubmission)."""
         with self._lock:
-            cur = self._db.execute(f"SELECT * FROM jobs WHERE owner = ? AND key = ? AND {LIVE}", (owner, key))
+            cur = self._db.execute(LIVE_BY_KEY, (owner, key))
             return _row(cur.fetchone())
 
     def figure(self, job_id: str, name: str, owner: str = "") -> bytes | dict | None:

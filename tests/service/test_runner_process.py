@@ -42,7 +42,7 @@ def test_messages_a_full_pipe_cannot_take_wait_and_arrive_whole_in_order(tmp_pat
         ids = [f"{i:032x}" for i in range(4000)]  # 4000 x 35 bytes: twice what a pipe holds (64 kB)
         for i, job_id in enumerate(ids):
             if i % 2:
-                link.submit({"id": job_id})
+                link.submit_many([{"id": job_id}])
             else:
                 link._tell(f"c {job_id}\n".encode())  # what cancel() sends once the store has it
         assert link._backlog, "the pipe took everything: the test did not fill it"
