@@ -7,11 +7,28 @@ A point vortex of circulation Gamma (counter-clockwise positive) at z_s induces 
 delta = 0 is the exact kernel, used for every velocity at the body's collocation points (the wake
 included: a wake vortex is never at a collocation point); delta > 0 is the Krasny desingularisation,
 used for every velocity felt by wake vortices (from the body and from each other).
-fastmath and error_model="numpy" let the inner loop vectorise; cache=True keeps the compiled code
-across processes. fastmath lets the compiler reorder sums differently on different CPUs, so a
-chaotic quantity differs in its last digits between machines: FLEXSWIM_FASTMATH=0 in the
-environment compiles every kernel without it (and without the on-disk cache, so no fastmath build
-is reused), the reference for estimating that spread.
+Reproducible numbers. The same inputs give the same bits in every process on one machine (the CLI,
+an embedded or external Dask worker, the service, an FMU host), whatever the memory layout:
+
+- Every kernel is compiled with the value-preserving fast-math flags only (STRICT_FLAGS: no NaN or
+  inf checks, signed zeros ignored, multiply-adds fused), never with reassociation. Reassociation
+  lets LLVM vectorise a floating-point sum, and the order of that sum then depends on which version
+  of a loop runs: the vectoriser guards a loop that stores into one array while reading another
+  with run-time checks on their addresses (overlap, distance) and falls back to the scalar loop
+  when they fail. Measured (stop 21): panel_solve's Kelvin sum, which stores the body circulations
+  while summing them, gave a shed vortex differing in its last bit between two processes whose
+  heaps differed, identical inputs otherwise, and sweeps on external Dask workers differed from the
+  embedded cluster by ~1e-15 (5 tests failed on an AMD EPYC, AVX-512, machine).
+- Without reassociation each vector lane does the scalar loop's operations in the scalar loop's
+  order, so both versions give the same bits. The Biot-Savart sums, the hot loops, keep their speed
+  by being written with the targets innermost (:func:`add_induced_velocity`): each target's sum runs
+  over the sources in index order, and the loop over targets vectorises without reordering anything.
+
+Across machines (AVX2 against AVX-512, AMD against Intel) the bits may still differ (glibc's libm
+dispatches on the CPU); docs/MODEL.md states the measured spread. FLEXSWIM_FASTMATH=0 in the
+environment compiles every kernel with no fast-math flag at all (and without the on-disk cache, so
+no other build is reused), the reference for estimating that spread. error_model="numpy" drops
+Python's division checks; cache=True keeps the compiled code across processes.
 """
 
 from __future__ import annotations
@@ -26,27 +43,50 @@ INV_2PI = 1.0 / (2.0 * np.pi)
 _DIGAMMA_HALF = -0.5772156649015329 - 2.0 * math.log(2.0)
 _SHEET_START = math.exp(-0.5772156649015329) / 4.0  # exp(digamma(1/2))
 FASTMATH = os.environ.get("FLEXSWIM_FASTMATH", "1") != "0"
-_JIT = dict(cache=FASTMATH, fastmath=FASTMATH, error_model="numpy", nogil=True)
+# LLVM fast-math flags that change no result between a loop's vector and scalar versions: assume no
+# NaN or inf operands, ignore the sign of zero, fuse a multiply and an add (the same fusion in both).
+STRICT_FLAGS = frozenset({"nnan", "ninf", "nsz", "contract"})
+_JIT = dict(cache=FASTMATH, fastmath=set(STRICT_FLAGS) if FASTMATH else False, error_model="numpy", nogil=True)
+
+
+TARGET_BLOCK = 256  # targets whose running sums stay in the L1 cache while the sources stream past
 
 
 @njit(**_JIT)
 def add_induced_velocity(tx, ty, sx, sy, sg, delta2, out_u, out_v):  # pragma: no cover - jitted
-    """out_(u,v)[i] += sum_j sg[j] K(t_i - s_j; delta): velocity at targets t from vortices s."""
+    """out_(u,v)[i] += sum_j sg[j] K(t_i - s_j; delta): velocity at targets t from vortices s.
+
+    Each target's sum runs over the sources in index order (j = 0, 1, ...), the same order in every
+    process and for every memory layout; the innermost loop runs over a block of targets and
+    vectorises without reordering a sum (see the module docstring).
+    """
     nt = tx.shape[0]
     ns = sx.shape[0]
-    for i in range(nt):
-        xi = tx[i]
-        yi = ty[i]
-        u = 0.0
-        v = 0.0
+    u = np.empty(min(TARGET_BLOCK, nt))
+    v = np.empty(min(TARGET_BLOCK, nt))
+    for i0 in range(0, nt, TARGET_BLOCK):
+        bx = tx[i0 : i0 + TARGET_BLOCK]
+        by = ty[i0 : i0 + TARGET_BLOCK]
+        m = bx.shape[0]
+        bu = u[:m]
+        bv = v[:m]
+        bu[:] = 0.0
+        bv[:] = 0.0
         for j in range(ns):
-            dx = xi - sx[j]
-            dy = yi - sy[j]
-            w = sg[j] / (dx * dx + dy * dy + delta2)
-            u -= w * dy
-            v += w * dx
-        out_u[i] += u * INV_2PI
-        out_v[i] += v * INV_2PI
+            xj = sx[j]
+            yj = sy[j]
+            gj = sg[j]
+            for i in range(m):
+                dx = bx[i] - xj
+                dy = by[i] - yj
+                w = gj / (dx * dx + dy * dy + delta2)
+                bu[i] = bu[i] - w * dy
+                bv[i] = bv[i] + w * dx
+        ou = out_u[i0 : i0 + TARGET_BLOCK]
+        ov = out_v[i0 : i0 + TARGET_BLOCK]
+        for i in range(m):
+            ou[i] += bu[i] * INV_2PI
+            ov[i] += bv[i] * INV_2PI
 
 
 @njit(**_JIT)
