@@ -22,8 +22,8 @@ from typing import Annotated, Any, ClassVar, Literal
 
 from flexswim.fmu import __version__
 from flexswim.fmu.model.results import CaseResult
-from flexswim.fmu.model.schema import Flag, Numerics, Spec, _field_info, _is_tag, allowed_range, one_line
-from flexswim.fmu.studies.presets import PRESETS, _grid_specs, preset_cases
+from flexswim.fmu.model.schema import Flag, Numerics, Spec, allowed_range, field_info, is_union_tag, one_line
+from flexswim.fmu.studies.presets import PRESETS, grid_specs, preset_cases
 from flexswim.fmu.studies.results import SweepResult
 from pydantic import (
     BaseModel,
@@ -79,7 +79,7 @@ def spec_problem(err: dict) -> tuple[str, str, str]:
     '' for a whole-spec check, whose message names its fields), no Python names in the message
     ("instance of WaveGait", "pick()", "Value error, "), and the note '(got value; allowed range)'."""
     loc = tuple(err["loc"])
-    path = [str(p) or "''" for i, p in enumerate(loc) if not _is_tag(loc, i)]
+    path = [str(p) or "''" for i, p in enumerate(loc) if not is_union_tag(loc, i)]
     value, ctx = err.get("input"), err.get("ctx") or {}
     if err["type"] == "union_tag_invalid":  # the "type" member names no variant
         path.append("type")
@@ -92,7 +92,7 @@ def spec_problem(err: dict) -> tuple[str, str, str]:
     extra = []
     if path and (isinstance(value, (int, float, str, bool)) or value is None) and err["type"] != "missing":
         extra.append(f"got {shown(value)}")
-    rng = allowed_range(_field_info(loc)) if path else None
+    rng = allowed_range(field_info(loc)) if path else None
     if rng:
         extra.append(f"allowed range {rng}")
     return ".".join(path), message, f" ({'; '.join(extra)})" if extra else ""
@@ -256,7 +256,7 @@ def _get_path(data: Any, path: str) -> Any:
 class GridSweepJob(_Job):
     """A sweep over every combination of the grid's values, each set into the base spec: the sweep
     file form {"base", "grid"} of ``flexswim sweep FILE.json``. The cases are made by the expansion
-    the CLI's :func:`flexswim.fmu.studies.presets.load_sweep_file` uses (``presets._grid_specs``, the
+    the CLI's :func:`flexswim.fmu.studies.presets.load_sweep_file` uses (``presets.grid_specs``, the
     first grid key varying slowest), so the API and the CLI read a sweep file alike; the job is the
     same as the sweep of the cases listed (same normalised body, same key).
 
@@ -333,7 +333,7 @@ class GridSweepJob(_Job):
     def study_specs(self) -> list[tuple[str | None, Spec]]:
         """(None, spec) of every combination; a refusal naming the fields otherwise."""
         try:
-            specs, labels = _grid_specs({"base": self.base, "grid": self.grid})
+            specs, labels = grid_specs({"base": self.base, "grid": self.grid})
         except ValueError as exc:  # a shape _grid_shape has not foreseen
             raise _refusal("grid", one_line(exc), "cannot be expanded") from None
         except RecursionError:  # copying a base nested a thousand deep

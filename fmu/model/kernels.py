@@ -46,7 +46,8 @@ FASTMATH = os.environ.get("FLEXSWIM_FASTMATH", "1") != "0"
 # LLVM fast-math flags that change no result between a loop's vector and scalar versions: assume no
 # NaN or inf operands, ignore the sign of zero, fuse a multiply and an add (the same fusion in both).
 STRICT_FLAGS = frozenset({"nnan", "ninf", "nsz", "contract"})
-_JIT = dict(cache=FASTMATH, fastmath=set(STRICT_FLAGS) if FASTMATH else False, error_model="numpy", nogil=True)
+_FLAGS = set(STRICT_FLAGS) if FASTMATH else False
+_JIT = dict(cache=FASTMATH, fastmath=_FLAGS, error_model="numpy", nogil=True)
 
 
 TARGET_BLOCK = 256  # targets whose running sums stay in the L1 cache while the sources stream past

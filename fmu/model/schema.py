@@ -331,7 +331,7 @@ class Spec(_Model):
 _UNION_TAGS = {"gait": {"wave", "heave_pitch"}, "motion": {"free", "towed"}}
 
 
-def _is_tag(loc: tuple, i: int) -> bool:
+def is_union_tag(loc: tuple, i: int) -> bool:
     """Whether loc[i] is the discriminator's tag pydantic inserts after a union field ('gait', 'wave', ...),
     not a key the input holds (an extra key named 'wave' is a key)."""
     return i == 1 and loc[0] in _UNION_TAGS and loc[1] in _UNION_TAGS[loc[0]]
@@ -342,14 +342,14 @@ def one_line(text: object) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
-def _field_info(loc: tuple) -> object | None:
+def field_info(loc: tuple) -> object | None:
     """The pydantic FieldInfo a validation-error location points at, if it is a Spec field."""
     model: type[BaseModel] | None = Spec
     info = None
     for i, part in enumerate(loc):
         if not isinstance(part, str):
             return None
-        if _is_tag(loc, i):
+        if is_union_tag(loc, i):
             model = {
                 "wave": WaveGait,
                 "heave_pitch": HeavePitchGait,
@@ -396,7 +396,7 @@ def format_validation_error(exc: Exception) -> str:
         loc = tuple(err["loc"])
         # An empty key shows as '' (not as nothing, which reads as a whole-spec check).
         name = ".".join(
-            str(p) or "''" for i, p in enumerate(loc) if not _is_tag(loc, i) and not isinstance(p, int)
+            str(p) or "''" for i, p in enumerate(loc) if not is_union_tag(loc, i) and not isinstance(p, int)
         )
         msg = err["msg"].removeprefix("Value error, ")
         if not name:  # a whole-spec check: its message names the field itself
@@ -408,7 +408,7 @@ def format_validation_error(exc: Exception) -> str:
             extra.append(f"got an integer of {value.bit_length()} bits")
         elif isinstance(value, (int, float, str, bool)) or value is None:
             extra.append(f"got {value!r}")
-        rng = allowed_range(_field_info(loc))
+        rng = allowed_range(field_info(loc))
         if rng:
             extra.append(f"allowed range {rng}")
         parts.append(f"{name}: {msg}" + (f" ({'; '.join(extra)})" if extra else ""))

@@ -148,7 +148,7 @@ def _set_path(data: dict, path: str, value: Any) -> None:
 SWEEP_FILE_KEYS = ({"cases"}, {"base", "grid"})
 
 
-def _grid_specs(doc: dict) -> tuple[list[dict], list[str]]:
+def grid_specs(doc: dict) -> tuple[list[dict], list[str]]:
     """The specs of a grid sweep (every combination, the first key varying slowest) and a label of
     each ('gait.amplitude=0.1, drag.cp=0.01')."""
     grid, base = doc["grid"], doc.get("base", {})
@@ -212,7 +212,7 @@ def load_sweep_file(path: str | Path) -> list[tuple[str | None, Spec]]:
         else:
             if "grid" not in doc:
                 raise ValueError("base without grid: a grid sweep needs 'grid': {'section.field': [...]}")
-            specs, labels = _grid_specs(doc)
+            specs, labels = grid_specs(doc)
     elif isinstance(doc, list):
         specs = doc
     else:

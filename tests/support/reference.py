@@ -34,8 +34,12 @@ OTHER_MACHINE_TOL = 1e-7
 def machine() -> str:
     """The CPU model and whether it has AVX-512: the machine type a reference was recorded on."""
     text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
-    model = next((ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("model name")), "?")
+    model = next(
+        (ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("model name")), "?"
+    )
     return f"{model} | {'avx512f' if ' avx512f' in text else 'no avx512f'}"
+
+
 SMALL = {"panels": 10, "steps_per_period": 20}
 PLATE = {"type": "heave_pitch", "heave": 0.02, "pitch": 5.0, "phase": 90.0, "pivot": 0.3, "frequency": 0.6}
 
@@ -53,7 +57,11 @@ CASES: dict[str, tuple[str, dict, dict]] = {
         },
         {"max_periods": 4},
     ),
-    "free_cold_start": ("steady", {"drag": {"cp": 0.01}, "numerics": SMALL}, {"max_periods": 4, "cold": True}),
+    "free_cold_start": (
+        "steady",
+        {"drag": {"cp": 0.01}, "numerics": SMALL},
+        {"max_periods": 4, "cold": True},
+    ),
     "free_suction": (
         "steady",
         {"drag": {"cp": 0.02}, "numerics": {**SMALL, "leading_edge_suction": True}},
