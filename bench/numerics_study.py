@@ -28,12 +28,19 @@ from flexswim.fmu.model.gaits import RigidPlate  # noqa: E402
 from flexswim.fmu.model.panel import BodyState, VortexFlow  # noqa: E402
 from flexswim.fmu.model.schema import Spec  # noqa: E402
 from flexswim.fmu.model.simulation import Simulation  # noqa: E402
-from flexswim.fmu.model.steady import run as steady_run  # noqa: E402
+from flexswim.fmu.model.steady import run as _steady_run  # noqa: E402
 from flexswim.fmu.model.theory import (  # noqa: E402
     garrick_heave_thrust_coefficient,
     theodorsen_lift,
     wagner,
 )
+
+
+def steady_run(spec: Spec, **options) -> dict:
+    """steady.run's result document (the tables read it by field name)."""
+    return _steady_run(spec, **options).document()
+
+
 from mdsection import section_main  # noqa: E402
 from support.physics import RHO, freeze_case, harmonic, last_period, plate_spec, run_periods  # noqa: E402
 

@@ -19,10 +19,15 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from flexswim.fmu.model.kernels import add_induced_velocity
+from flexswim.fmu.model import steady
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.simulation import Simulation
-from flexswim.fmu.model.steady import run
+from flexswim.fmu.model.vortex import add_induced_velocity
+
+
+def run(spec: Spec, **options) -> dict:
+    """steady.run's result document (the tables read it by field name)."""
+    return steady.run(spec, **options).document()
 
 
 def median_time(fn, repeats: int) -> tuple[float, object]:
@@ -106,9 +111,15 @@ def _towed_wave(sigma: float, panels: int, spp: int, periods: int = 12) -> tuple
     )
 
 
+def linear_result(spec: Spec) -> dict:
+    from flexswim.fmu.model import linear
+
+    return linear.linear_result(spec).document()
+
+
 def linear_theory_section() -> list[str]:
     """The panel method against exact small-amplitude theory (fmu/model/linear.py), and its speed."""
-    from flexswim.fmu.model.linear import linear_result, p_limit
+    from flexswim.fmu.model.linear import p_limit
 
     out = ["## Small-amplitude linear theory and the panel method's convergence to it", ""]
     spec = Spec.model_validate({"gait": {"amplitude": 0.01}, "numerics": {"method": "linear"}})

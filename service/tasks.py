@@ -103,7 +103,8 @@ def run_case_task(
     finally:
         finished.set()
     figures = {}
-    if figure and "simulation" in result:  # a failed run has no transient to draw
+    sim = result.simulation
+    if figure and sim is not None:  # a failed run has no transient to draw
         from flexswim.fmu.studies import timeseries
         from flexswim.fmu.studies.plots import run_plot_data
 
@@ -111,7 +112,6 @@ def run_case_task(
             figures["transient"] = jsonable(run_plot_data(result))  # drawn when first asked for
         except Exception:  # noqa: BLE001 - a figure that cannot be made leaves the result intact
             log.exception("job %s: transient figure", job_id)
-        sim = result.pop("simulation")
         try:  # the time series, as HDF5 bytes (GET /v1/jobs/{id}/timeseries): stored, not listed
             series = timeseries.series_from_simulation(sim)
             figures[TIMESERIES] = timeseries.timeseries_bytes(
@@ -119,5 +119,6 @@ def run_case_task(
             )
         except Exception:  # noqa: BLE001 - as for the figure
             log.exception("job %s: time series", job_id)
-    result["worker"] = worker.address  # provenance: which Dask worker computed it
-    return jsonable(result) | {"_figures": figures, "_cancel_event": polled.is_set()}
+    doc = result.document()
+    doc["worker"] = worker.address  # provenance: which Dask worker computed it
+    return jsonable(doc) | {"_figures": figures, "_cancel_event": polled.is_set()}

@@ -170,11 +170,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     bar = ProgressBar()
     keep = plot_fmt is not None or series_fmt is not None
     result = run(spec, progress=bar, accelerate=not args.cold_start, keep_simulation=keep)
-    bar(1.0, f"{'steady' if result['converged'] else 'stopped'} after {result.get('periods')} periods")
+    bar(1.0, f"{'steady' if result.converged else 'stopped'} after {result.periods} periods")
     bar.close()
-    explain_tethered(result)
     errors = []
-    if "simulation" in result:
+    sim = result.simulation
+    if sim is not None:
         if args.plot is not None:
             from flexswim.fmu.studies.plots import plot_run
 
@@ -186,21 +186,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if args.timeseries is not None:
             from flexswim.fmu.studies import timeseries
 
-            sim = result["simulation"]
             try:
                 series = timeseries.series_from_simulation(sim)
                 timeseries.write_timeseries(args.timeseries, series, spec, timeseries.wake_snapshot(sim))
                 print(f"flexswim: wrote {args.timeseries} ({len(series['t'])} rows)", file=sys.stderr)
             except Exception as exc:  # as for the figure: the result is printed all the same
                 errors.append(f"cannot write --timeseries {args.timeseries}: {exc or type(exc).__name__}")
-    result.pop("simulation", None)
+    doc = explain_tethered(result.document())
     if args.json:
-        dump_json(result)
+        dump_json(doc)
     else:
-        print_table(result)
+        print_table(doc)
     for error in errors:
         print(f"flexswim: error: {one_line(error)}", file=sys.stderr)
-    return 0 if result["converged"] and not errors else 1
+    return 0 if result.converged and not errors else 1
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

@@ -100,13 +100,13 @@ def _model_package() -> str:
 MODEL_PACKAGE = _model_package()
 _schema = importlib.import_module(f"{MODEL_PACKAGE}.schema")
 _simulation = importlib.import_module(f"{MODEL_PACKAGE}.simulation")
-_steady = importlib.import_module(f"{MODEL_PACKAGE}.steady")
+_judge = importlib.import_module(f"{MODEL_PACKAGE}.judge")
 Body, Drag, Fluid, Numerics = _schema.Body, _schema.Drag, _schema.Fluid, _schema.Numerics
 Spec, TowedMotion, WaveGait = _schema.Spec, _schema.TowedMotion, _schema.WaveGait
 MAX_A_STAR = _schema.MAX_A_STAR
 format_validation_error = _schema.format_validation_error
 Simulation, SimulationFailed = _simulation.Simulation, _simulation.SimulationFailed
-steady_residual = _steady.steady_residual
+SteadyJudge, MIN_PERIODS = _judge.SteadyJudge, _judge.MIN_PERIODS
 
 # FMU variable -> (spec section, schema model, schema field). The FMU's names, units, start values,
 # bounds and descriptions are read from these fields.
@@ -152,7 +152,11 @@ OUTPUTS = {
         "1",
         "estimated relative distance of U_mean from its steady value (1 until 3 periods have run)",
     ),
-    "steady": ("1", "1 once 3 periods have run and residual < 1e-3 (numerics.tolerance), else 0"),
+    "steady": (
+        "1",
+        "1 once the steady-state runner's judge would stop: residual < 1e-3 (numerics.tolerance) at the "
+        "ends of the last 3 of 5 periods, all after the wake reached its cutoff; else 0",
+    ),
 }
 
 # SI base-unit exponents of every unit the FMU uses (UnitDefinitions of the model description).
@@ -168,7 +172,6 @@ BASE_UNITS = {
 }
 
 FREQUENCY_RAMP_PERIODS = 1.0  # a new frequency input is reached over this many (new) beat periods
-STEADY_TOLERANCE = Numerics.model_fields["tolerance"].default
 STATE_KEY = "__simulation__"
 
 
@@ -296,7 +299,6 @@ class SwimmerLogic:
         self.start_time = 0.0
         self.t_comm = 0.0  # model time of the last communication point (s from start_time)
         self.targets: dict[str, float] = {}  # input values last passed on to the model
-        self.f_ramp: tuple[float, float, float, float] | None = None  # (t0, f0, f1, duration)
         self.initialized = False
         for name, (_s, model, field) in {**INPUTS, **PARAMETERS}.items():
             setattr(self, name, model.model_fields[field].default)
@@ -401,7 +403,7 @@ class SwimmerLogic:
         if self.motion not in MOTION_MODES:
             self.fail(f"invalid parameter: motion = {self.motion!r}: allowed values are 'free' and 'towed'")
         try:
-            self.sim = Simulation(self.spec())
+            self.sim = Simulation(self.spec(), frequency_ramp_periods=FREQUENCY_RAMP_PERIODS)
         except ValidationError as exc:
             self.fail(f"invalid parameter: {self._names(format_validation_error(exc))}")
         self.targets = {k: getattr(self, k) for k in INPUTS}
@@ -446,7 +448,6 @@ class SwimmerLogic:
         end = self.t_comm + step_size
         try:
             while sim.t < end - 1e-9 * sim.dt:
-                self._ramp_frequency()
                 sim.step()
         except SimulationFailed as exc:
             self.fail(f"step from t = {current_time:.12g} s failed: {exc}")
@@ -454,41 +455,15 @@ class SwimmerLogic:
         self._update_outputs()
 
     def _take_inputs(self) -> None:
-        """Pass changed inputs to the model (validated on the whole spec); ramp a frequency change."""
-        sim = self.sim
+        """Pass changed inputs to the model (validated on the whole spec; the model ramps them)."""
         changes = {k: getattr(self, k) for k in INPUTS if getattr(self, k) != self.targets[k]}
         if not changes:
             return
-        model_changes = dict(changes)
-        if "frequency" in changes:
-            f_now = sim.inputs.frequency
-            duration = FREQUENCY_RAMP_PERIODS / changes["frequency"]
-            self.f_ramp = (sim.t, f_now, float(changes["frequency"]), duration)
         try:
-            sim.set_inputs(**model_changes)  # validates the final values, starts the amplitude ramp
+            self.sim.set_inputs(**changes)
         except (ValidationError, KeyError) as exc:
-            self.f_ramp = None if "frequency" in changes else self.f_ramp
             self.fail(f"input rejected: {self._names(format_validation_error(exc))}")
         self.targets.update(changes)
-        self._ramp_frequency()
-
-    def frequency_at(self, t: float) -> float:
-        """The beat frequency (Hz) the model uses at time t: a half-cosine ramp to a new input value."""
-        if self.f_ramp is None:
-            return self.sim.inputs.frequency
-        t0, f0, f1, duration = self.f_ramp
-        s = min(max((t - t0) / duration, 0.0), 1.0)
-        return f0 + (f1 - f0) * 0.5 * (1.0 - math.cos(math.pi * s))
-
-    def _ramp_frequency(self) -> None:
-        # The frequency of the coming step, taken at its midpoint (second order in the phase).
-        if self.f_ramp is None:
-            return
-        sim = self.sim
-        t_mid = sim.t + 0.5 * sim.dt
-        sim.inputs.frequency = self.frequency_at(t_mid)
-        if t_mid >= self.f_ramp[0] + self.f_ramp[3]:
-            sim.inputs.frequency, self.f_ramp = self.f_ramp[2], None
 
     # -- outputs -------------------------------------------------------------------------------------
     def _update_outputs(self) -> None:
@@ -504,23 +479,36 @@ class SwimmerLogic:
         t, tc = rec["t"], self.t_comm
         for name in INSTANTANEOUS:
             setattr(self, name, interpolate(t, rec[name], tc))
-        f = self.frequency_at(tc)
+        f = sim.frequency_at(tc)
         T = 1.0 / f
         a = max(tc - T, 0.0)
         if tc > 0.0:
             self.U_mean = (self.x - interpolate(t, rec["x"], a)) / (tc - a)
             self.thrust_mean = window_mean(t, rec["thrust"], a, tc)
-        if tc >= 3.0 * T * (1.0 - 1e-12):
-            # Period means of U over the last three periods, oldest first.
-            xs = [interpolate(t, rec["x"], tc - k * T) for k in (3, 2, 1)] + [self.x]
-            means = [(xs[k + 1] - xs[k]) / T for k in range(3)]
-            i = int(np.searchsorted(t, tc - T))
-            u = rec["U"][i:]
-            self.residual = steady_residual(means, 0.5 * float(u.max() - u.min()))
-            self.steady = 1.0 if self.residual < STEADY_TOLERANCE else 0.0
-        else:
-            self.residual, self.steady = 1.0, 0.0
+        self._judge(rec, tc, T)
         self._update_numbers(sim.amplitude_at(tc)[0], f, self.U_mean)
+
+    def _judge(self, rec: dict[str, np.ndarray], tc: float, T: float) -> None:
+        """``residual`` and ``steady`` from the steady-state runner's judge, fed with the period means
+        of U over the last MIN_PERIODS whole periods ending at tc (as many as have run; a period
+        counts as settled once the wake had reached its cutoff when it began): residual 1 and steady
+        0 until three periods have run."""
+        if tc < 3.0 * T * (1.0 - 1e-12):
+            self.residual, self.steady = 1.0, 0.0
+            return
+        t, sim = rec["t"], self.sim
+        n = min(MIN_PERIODS, int(tc / T * (1.0 + 1e-12)))
+        # Positions at the period ends, oldest first; the last is the interpolated x at tc.
+        xs = [interpolate(t, rec["x"], tc - k * T) for k in range(n, 0, -1)] + [self.x]
+        judge = SteadyJudge(sim.spec.numerics.tolerance)
+        for k in range(n):
+            start = tc - (n - k) * T
+            i = int(np.searchsorted(t, start))
+            u = rec["U"][i:] if k == n - 1 else rec["U"][i : int(np.searchsorted(t, start + T, "right"))]
+            settled = sim.settled_at is not None and start >= sim.settled_at
+            judge.add_mean((xs[k + 1] - xs[k]) / T, 0.5 * float(u.max() - u.min()), settled)
+        self.residual = judge.residual
+        self.steady = 1.0 if judge.steady else 0.0
 
     def _update_numbers(self, amplitude: float, frequency: float, U_mean: float) -> None:
         L, nu = self.length, self.viscosity
@@ -560,12 +548,10 @@ class SwimmerLogic:
         return pickle.loads(state)
 
     def hidden_state(self) -> tuple:
-        hidden = copy.deepcopy(
-            (self.sim, self.start_time, self.t_comm, dict(self.targets), self.f_ramp, self.initialized)
-        )
+        hidden = copy.deepcopy((self.sim, self.start_time, self.t_comm, dict(self.targets), self.initialized))
         return hidden
 
     def restore_hidden_state(self, hidden: tuple) -> None:
         # A copy: the same state may be restored more than once.
-        sim, self.start_time, self.t_comm, targets, self.f_ramp, self.initialized = copy.deepcopy(hidden)
+        sim, self.start_time, self.t_comm, targets, self.initialized = copy.deepcopy(hidden)
         self.sim, self.targets = sim, targets

@@ -3,21 +3,26 @@
 Frame: x is the swimming direction (the head leads, at larger x), y is lateral, yaw is fixed.
 Arc length s runs from the head (s = 0) to the tail (s = L); node j sits at s_j = j L / N.
 
-A gait is a small object with one method, ``shape(theta, omega)``, returning the node positions
-(x, y) and velocities (u, v) relative to the reference point, in metres and m/s. ``theta`` is the
-beat phase (radians, integrated from the frequency by the caller so a frequency change keeps the
-shape continuous) and ``omega = d theta / dt``.
+What the simulation needs from a gait is the small :class:`Gait` protocol: ``shape(theta, omega)``
+(node positions x, y and velocities u, v relative to the reference point, m and m/s; ``theta`` is
+the beat phase in radians, integrated from the frequency by the caller so a frequency change keeps
+the shape continuous, and ``omega = d theta / dt``), its ``amplitude`` input and
+``with_amplitude``, whether the body may recoil laterally when it swims freely
+(``lateral_recoil``), and its peak-to-peak tail excursion (``tail_excursion``, the A of
+St = f A / U). :func:`gait_from_spec` builds the gait a spec names. This module loads no numba
+kernel until a wave's shape is asked for, so linear theory can use it without the panel solver.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 
-from .kernels import wave_shape
+from .schema import Spec
 
 # Gauss-Legendre nodes on [0, 1]: the spine integrals are smooth, 8 points per panel reach round-off.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
@@ -25,8 +30,49 @@ _GL_X = 0.5 * (_GL_X + 1.0)
 _GL_W = 0.5 * _GL_W
 
 
+TAIL_PHASES = 721  # phases of one period (every half degree) over which a tail excursion is measured
+
+
 class GaitError(ValueError):
     """A gait that cannot be realised by an inextensible spine (|dy/ds| >= 1 somewhere)."""
+
+
+class Gait(Protocol):
+    """What the simulation needs from any gait (module docstring)."""
+
+    @property
+    def amplitude(self) -> float:
+        """The amplitude input (m): a wave's tail-beat amplitude A, a plate's heave h0."""
+        ...
+
+    @property
+    def lateral_recoil(self) -> bool:
+        """Whether a free swimmer with this gait recoils laterally (False: its lateral motion is
+        prescribed, as a plate's heave is)."""
+        ...
+
+    def with_amplitude(self, amplitude: float) -> Gait:
+        """The same gait with another amplitude input (m)."""
+        ...
+
+    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Node positions x, y (m) and velocities u, v (m/s) relative to the reference point."""
+        ...
+
+    def tail_excursion(self) -> float:
+        """Peak-to-peak lateral excursion of the tail over a period (m)."""
+        ...
+
+
+def gait_from_spec(spec: Spec, amplitude: float | None = None) -> TravellingWave | RigidPlate:
+    """The gait a spec names, on ``numerics.panels`` panels (``amplitude``: another amplitude input)."""
+    g, L, N = spec.gait, spec.body.length, spec.numerics.panels
+    if g.type == "wave":
+        lam = g.wavelength if g.wavelength is not None else L
+        a = g.amplitude if amplitude is None else amplitude
+        return TravellingWave(L, a, lam, g.epsilon, N, spec.body.com)
+    h = g.heave if amplitude is None else amplitude
+    return RigidPlate(L, h, math.radians(g.pitch), math.radians(g.phase), g.pivot, N)
 
 
 @dataclass(frozen=True)
@@ -58,6 +104,15 @@ class TravellingWave:
         if self.com not in ("midpoint", "centroid"):
             raise GaitError(f"com must be 'midpoint' or 'centroid', got {self.com!r}")
 
+    lateral_recoil = True  # a free wave swimmer's reference point moves laterally by Newton's law
+
+    def with_amplitude(self, amplitude: float) -> TravellingWave:
+        return self if amplitude == self.amplitude else replace(self, amplitude=amplitude)
+
+    def tail_excursion(self) -> float:
+        """The wave's prescribed peak-to-peak tail amplitude A (m)."""
+        return self.amplitude
+
     def max_slope(self) -> float:
         """Largest |dy/ds| over body and phase: it is reached at the tail."""
         B = 0.5 * self.amplitude / (1.0 + self.epsilon)
@@ -76,7 +131,9 @@ class TravellingWave:
         w = h * _GL_W[None, :]
         return sq, w, np.searchsorted(breaks, nodes), int(np.searchsorted(breaks, 0.5 * L)), nodes
 
-    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, ...]:
+    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        from .spine import wave_shape  # numba, loaded with the first shape
+
         sq, w, i_nodes, i_mid, s = self._grid
         return wave_shape(
             sq,
@@ -112,7 +169,24 @@ class RigidPlate:
     panels: int
     incidence: float = 0.0
 
-    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, ...]:
+    lateral_recoil = False  # the heave is prescribed
+
+    @property
+    def amplitude(self) -> float:
+        """The plate's amplitude input is its heave h0 (m)."""
+        return self.heave
+
+    def with_amplitude(self, amplitude: float) -> RigidPlate:
+        return self if amplitude == self.heave else replace(self, heave=amplitude)
+
+    def tail_excursion(self) -> float:
+        """Peak-to-peak lateral excursion of the trailing edge (m), over TAIL_PHASES phases of a period:
+        h0 sin(theta) + (pivot - 1) L sin(incidence + p0 sin(theta + phase))."""
+        theta = np.linspace(0.0, 2.0 * math.pi, TAIL_PHASES)
+        y = np.array([self.shape(th, 0.0)[1][-1] for th in theta])
+        return float(y.max() - y.min())
+
+    def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         L, N = self.length, self.panels
         xi = (self.pivot - np.linspace(0.0, 1.0, N + 1)) * L  # chord coordinate, head positive
         h = self.heave * math.sin(theta)

@@ -101,8 +101,11 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import kv
 
-from . import __version__
+from .drag import drag_on
+from .gaits import gait_from_spec
+from .results import CaseResult
 from .schema import Spec
+from .theory import theodorsen
 
 MODES = 32  # Chebyshev degree of H: the wave gait is resolved to round-off from about 20
 # Scan of sigma = omega L / U from a nearly resting swimmer down to a very fast one: the first sign
@@ -111,13 +114,6 @@ SIGMA_SCAN = np.geomspace(1e4, 1e-2, 241)
 # |T| below this share of rho omega^2 A^2 L over the whole scan counts as no thrust at all (the
 # pressure thrust of pure heave is zero to round-off).
 NO_THRUST = 1e-12
-
-
-def theodorsen(k: np.ndarray | float) -> np.ndarray:
-    """C(k) = K_1(ik) / (K_0(ik) + K_1(ik)) for reduced frequency k > 0 (array-friendly)."""
-    z = 1j * np.asarray(k, dtype=float)
-    k0, k1 = kv(0, z), kv(1, z)
-    return k1 / (k0 + k1)
 
 
 @dataclass(frozen=True)
@@ -255,8 +251,8 @@ def _solve(
     """Modes of H = H_rel + h (h from Newton when ``mass`` is given, else h = 0), per speed."""
     b = 0.5 * length
     k = omega * b / speed
+    ck = theodorsen(k)
     k0, k1 = kv(0, 1j * k), kv(1, 1j * k)
-    ck = k1 / (k0 + k1)  # Theodorsen's C(k), as in theodorsen()
     w = _upwash(c_rel, speed, omega, b, tab)
     p0, p = _pressure_modes(w, k, ck)
     c = np.broadcast_to(c_rel, (speed.size, c_rel.size)).astype(complex)
@@ -439,21 +435,15 @@ def _thrust_function(spec: Spec, modes: int = MODES) -> Callable[[np.ndarray], n
     return thrust
 
 
-def parasitic_drag(spec: Spec, speed: np.ndarray | float) -> np.ndarray:
-    """F_D = 0.5 rho (2L) U^2 (C_P + (4/3) alpha / sqrt(U L / nu)) (N/m, opposing motion, U >= 0)."""
-    U = np.asarray(speed, dtype=float)
-    rho, L, nu = spec.fluid.density, spec.body.length, spec.fluid.viscosity
-    return rho * L * U * U * spec.drag.cp + (4.0 / 3.0) * spec.drag.alpha * rho * math.sqrt(nu * L) * U**1.5
+def _drag(spec: Spec, speed: np.ndarray | float) -> np.ndarray:
+    """The parasitic drag's magnitude (N/m, opposing motion, U >= 0): drag.drag_on, sign flipped."""
+    return -np.asarray(drag_on(spec, np.asarray(speed, dtype=float))[0])
 
 
 def tail_amplitude(spec: Spec) -> float:
-    """A (m): the wave's prescribed peak-to-peak tail amplitude, or the plate's linearised tail
-    excursion 2 |H(L)| (as the panel method's results measure it, without recoil)."""
-    g, L = spec.gait, spec.body.length
-    if g.type == "wave":
-        return g.amplitude
-    pitch = math.radians(g.pitch) * complex(math.cos(math.radians(g.phase)), math.sin(math.radians(g.phase)))
-    return 2.0 * abs(g.heave - (1.0 - g.pivot) * L * pitch)
+    """A (m): the peak-to-peak tail excursion of the spec's gait (gaits.Gait.tail_excursion), the A
+    of St = f A / U that the panel method's results use too."""
+    return gait_from_spec(spec).tail_excursion()
 
 
 def _first_crossing(values: np.ndarray) -> int | None:
@@ -507,8 +497,8 @@ def _clean(t: np.ndarray, spec: Spec) -> np.ndarray:
     return out
 
 
-def linear_result(spec: Spec | dict, modes: int = MODES) -> dict:
-    """The steady state in the small-amplitude limit, with the fields of steady.summarise.
+def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
+    """The steady state in the small-amplitude limit, as the panel method's result (results.CaseResult).
 
     Free: U solves T(U) = F_D(U) (thrust quadratic in the spec's amplitude), the root a swimmer
     reaches from rest; without drag U = 2 pi f L / sigma*. Towed: the forces at the given speed, with
@@ -519,54 +509,36 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> dict:
     ``lateral_force_amplitude`` (N/m), ``V_amplitude`` (m/s, the reference point's lateral speed).
     """
     spec = _spec(spec)
-    L, nu, f = spec.body.length, spec.fluid.viscosity, spec.gait.frequency
+    f = spec.gait.frequency
     omega = 2.0 * math.pi * f
-    A = tail_amplitude(spec)
-    result: dict = {
-        "St": None,
-        "Re": None,
-        "Sw": omega * A * L / nu,
-        "A_star": A / L,
-        "U": None,
-        "thrust": None,
-        "drag": None,
-        "periods": 0,
-        "converged": True,
-        "residual": 0.0,
-        "failure": None,
-        "spec": spec.model_dump(mode="json"),
-        "version": __version__,
-        "method": "linear",
-    }
+    frame = dict(frequency=f, amplitude=tail_amplitude(spec), periods=0, residual=0.0, method="linear")
     if spec.motion.type == "towed":
         U = spec.motion.speed
         if U <= 0.0:
-            return {**result, "converged": False, "failure": "towed speed 0: linear theory needs U > 0"}
+            return CaseResult.build(
+                spec, converged=False, failure="towed speed 0: linear theory needs U > 0", **frame
+            )
     else:
         U, failure = _free_speed(spec, modes)
-        if failure is not None:
-            return {**result, "converged": False, "failure": failure}
+        if U is None:
+            return CaseResult.build(spec, converged=False, failure=failure, **frame)
     forces, h = swimmer_forces(spec, U, modes)
-    thrust = forces.thrust if spec.numerics.leading_edge_suction else forces.thrust_pressure
-    result.update(
+    return CaseResult.build(
+        spec,
+        converged=True,
         U=U,
-        St=f * A / U,
-        Re=U * L / nu,
-        thrust=thrust,
-        drag=float(parasitic_drag(spec, U)),
-        sigma=omega * L / U,
+        thrust=forces.thrust if spec.numerics.leading_edge_suction else forces.thrust_pressure,
+        drag=float(_drag(spec, U)),
+        lift_amplitude=abs(forces.lateral_force),
+        sigma=omega * spec.body.length / U,
         thrust_pressure=forces.thrust_pressure,
         suction=forces.suction,
         power=forces.power,
         wake_energy_flux=forces.wake_energy_flux,
         lateral_force_amplitude=abs(forces.lateral_force),
         V_amplitude=omega * abs(h),
+        **frame,
     )
-    if spec.motion.type == "towed":
-        q = 0.5 * spec.fluid.density * U * U * L
-        result["thrust_coefficient"] = thrust / q
-        result["lift_coefficient_amplitude"] = abs(forces.lateral_force) / q
-    return result
 
 
 def _free_speed(spec: Spec, modes: int) -> tuple[float | None, str | None]:
@@ -576,12 +548,12 @@ def _free_speed(spec: Spec, modes: int) -> tuple[float | None, str | None]:
     thrust = _thrust_function(spec, modes)
     omega, L = 2.0 * math.pi * spec.gait.frequency, spec.body.length
     U = omega * L / SIGMA_SCAN  # ascending speeds, from nearly at rest
-    excess = _clean(thrust(U), spec) - parasitic_drag(spec, U)
+    excess = _clean(thrust(U), spec) - _drag(spec, U)
     i = _first_crossing(excess)
     if excess[0] <= 0.0:
         return None, (
             f"no self-propelled state faster than U = {U[0]:.3g} m/s (sigma = {SIGMA_SCAN[0]:g}): there the "
-            f"mean thrust {excess[0] + float(parasitic_drag(spec, U[0])):.3g} N/m does not exceed the drag"
+            f"mean thrust {excess[0] + float(_drag(spec, U[0])):.3g} N/m does not exceed the drag"
         )
     if i is None:
         return None, (
@@ -590,6 +562,6 @@ def _free_speed(spec: Spec, modes: int) -> tuple[float | None, str | None]:
         )
 
     def balance(u: float) -> float:
-        return float(thrust(np.array([u]))[0] - parasitic_drag(spec, u))
+        return float(thrust(np.array([u]))[0] - _drag(spec, u))
 
     return _root(balance, U[i], U[i + 1]), None

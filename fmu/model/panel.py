@@ -59,16 +59,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from .kernels import (
-    adams_bashforth,
-    add_induced_velocity,
-    bound_vortex_force,
-    influence,
-    panel_solve,
-    segment_velocity,
-    shed_segment,
-)
-from .wake import Wake
+from .lattice import Motion, Onset, Shed, Spine, panel_solve, shed_segment
+from .vortex import add_induced_velocity, bound_vortex_force, influence, segment_velocity
+from .wake import Wake, adams_bashforth
 
 _ZERO2 = np.zeros(2)
 # Time derivatives of the doublets, the impulse and the body motion: backward differences through
@@ -133,24 +126,50 @@ class FlowSolution:
 
 
 @dataclass
-class Newton:
-    """Newton's law for the reference point, as extra rows of the flow's linear system.
+class Dynamics:
+    """Newton's law for the reference point of a free swimmer, as extra rows of the flow's system.
 
     M dU/dt = F_pressure + extra_force + F_drag, with dU/dt by the same backward differences as the
     doublets (w_now U + velocity_history, velocity_history = sum of the past terms), the drag
-    linearised about the guess (drag_force + drag_slope (U - U_guess), x only), the slip velocity of
-    the pressure term taken from the previous iterate, and extra_force (the leading-edge suction,
-    when selected) lagged the same way. Iterating to a fixed point makes all of it implicit.
+    linearised about the iterate (drag_force + drag_slope (U - U_iterate), x only), the slip velocity
+    of the pressure term taken from the previous iterate, and extra_force (the leading-edge suction,
+    when selected) lagged the same way. The simulation iterates the solve to a fixed point, which
+    makes all of it implicit.
     """
 
     mass: np.ndarray  # (M_x, M_y), kg/m: the inertia of the reference point along x and y
     velocity_history: np.ndarray
-    velocity_guess: np.ndarray
+    velocity_iterate: np.ndarray  # (U, V) the body state's node velocities include, m/s
     drag_force: float
     drag_slope: float
     extra_force: np.ndarray
     slip: np.ndarray | None = None
     lateral_free: bool = True  # False: V = 0 (a plate whose heave is prescribed)
+
+
+@dataclass
+class _Placement:
+    """Where this step's shed element goes (:meth:`VortexFlow._shed`): the element, and with segment
+    shedding the attached near wake after the step (oldest first, the new element last: distances
+    past the last collocation point and positions; None with point shedding) and the tail's tangent
+    (ex, ey), its length and its collocation point (cx, cy)."""
+
+    element: Shed
+    xi: np.ndarray | None
+    x: np.ndarray | None
+    y: np.ndarray | None
+    attached: int  # how many earlier vortices are still attached
+    ex: float
+    ey: float
+    ell: float
+
+    @property
+    def attached_x(self) -> np.ndarray | None:
+        return None if self.x is None else self.x[: self.attached]
+
+    @property
+    def attached_y(self) -> np.ndarray | None:
+        return None if self.y is None else self.y[: self.attached]
 
 
 def backward_weights(times: tuple[float, ...]) -> np.ndarray:
@@ -208,6 +227,7 @@ class VortexFlow:
         self.wake = Wake.empty()
         self.history: list[FlowSolution] = []  # the last BACKWARD_ORDER committed solutions
         self._u_tail = np.zeros(2)  # fluid velocity at the tail at the last committed time
+        self.body: BodyState | None = None  # the body state of the last committed solution
         self.t = 0.0
 
     # -- geometry -----------------------------------------------------------------------------
@@ -296,10 +316,22 @@ class VortexFlow:
         imp = self.rho * np.array([gamma @ body.y, -(gamma @ body.x)])
         zero = np.zeros(2)
         sol = FlowSolution(
-            t, gamma, 0.0, np.nan, np.nan, mu, zero, zero, zero, imp, np.zeros(N), np.zeros(N), velocity
+            t=t,
+            gamma=gamma,
+            gamma_new=0.0,
+            x_new=np.nan,
+            y_new=np.nan,
+            mu=mu,
+            force_pressure=zero,
+            force_impulse=zero,
+            suction=zero,
+            impulse=imp,
+            panel_load=np.zeros(N),
+            slip=np.zeros(N),
+            velocity=velocity,
         )
         self.history = [sol]
-        self._body = body
+        self.body = body
         self._u_tail = self._fluid_velocity_at_tail(body, gamma)
         return sol
 
@@ -333,7 +365,7 @@ class VortexFlow:
 
     def _velocities_at_free_wake(self) -> tuple[np.ndarray, np.ndarray]:
         w, a, f = self.wake, self.wake.active, self.wake.free
-        body, gamma = self._body, self.history[-1].gamma
+        body, gamma = self.body, self.history[-1].gamma
         px, py = w.x[f], w.y[f]
         u = np.zeros(px.shape[0])
         v = np.zeros(px.shape[0])
@@ -349,143 +381,161 @@ class VortexFlow:
         add_induced_velocity(px, py, body.x, body.y, gamma, self.delta2, u, v)
         return np.array([u[0], v[0]])
 
-    def solve(self, body: BodyState, t: float, newton: Newton | None = None) -> FlowSolution:
-        """Flow at time t for the body state given, with one new shed vortex. Changes no state.
+    def solve(self, body: BodyState, t: float, dynamics: Dynamics | None = None) -> FlowSolution:
+        """Flow at time t for the body state given, with one new shed element. Changes no state.
 
-        With ``newton`` the velocity (U, V) of the reference point is an unknown too, closed by
-        Newton's law (see :class:`Newton`); ``body.u, body.v`` then hold the shape velocities plus
-        ``newton.velocity_guess``, which only serves the placement of the shed vortex.
+        The named steps: place the shed element (:meth:`_shed`), the wake's velocity at the body
+        (:meth:`_wake_at_body`), the linear system (:func:`.lattice.panel_solve`), then the
+        suction (:meth:`_suction`) and the impulse force (:meth:`_impulse_force`). With
+        ``dynamics`` the velocity (U, V) of the reference point is an unknown too, closed by
+        Newton's law (see :class:`Dynamics`); ``body.u, body.v`` then hold the shape velocities plus
+        ``dynamics.velocity_iterate``, which only serves the placement of the shed element.
         """
         past = self.history[-BACKWARD_ORDER:]
         weights = backward_weights(tuple(p.t for p in past) + (t,))
         w_now = weights[-1]
         mu_stack, imp_stack = self._stacks()
-        mu_hist = weights[:-1] @ mu_stack
+        place = self._shed(body, t - past[-1].t)
+        wake_u, wake_v, frozen_u, frozen_v = self._wake_at_body(body, place)
+        N = body.panels
+        onset = Onset(
+            wake_u[:N], wake_v[:N], self.wake.total_circulation(), w_now, weights[:-1] @ mu_stack, self.rho
+        )
+        motion = self._motion(dynamics, past[-1].slip)
+        sol = panel_solve(Spine(body.x, body.y, body.u, body.v), place.element, onset, motion)
+        moved = (sol.velocity[0] - motion.guess_u, sol.velocity[1] - motion.guess_v)
+        suction = self._suction(body, place, wake_u[N:], wake_v[N:], sol.gamma, sol.gamma_new, moved)
+        impulse, force_impulse = self._impulse_force(
+            body, place, sol.gamma, sol.gamma_new, weights, imp_stack
+        )
+        g = sol.gamma[:N]
+        # Frozen vortices act on the body but no longer move: their impulse misses the drift the
+        # body would give them, which by action and reaction (exact kernel) is minus the frozen
+        # wake's force on the node vortices. Put it back, so that a freeze shifts no force.
+        force_impulse += self.rho * np.array([g @ frozen_v, -(g @ frozen_u)])
+        return FlowSolution(
+            t=t,
+            gamma=sol.gamma,
+            gamma_new=sol.gamma_new,
+            x_new=place.element.x,
+            y_new=place.element.y,
+            mu=sol.mu,
+            force_pressure=sol.force,
+            force_impulse=force_impulse,
+            suction=suction,
+            impulse=impulse,
+            panel_load=sol.load,
+            slip=sol.slip,
+            velocity=sol.velocity if dynamics is not None else None,
+            attached_xi=place.xi,
+            attached_x=place.x,
+            attached_y=place.y,
+            tail_xi=0.5 * place.ell,
+        )
+
+    def _shed(self, body: BodyState, h: float) -> _Placement:
+        """Place the element shed during a step of length h (s) at the body state given."""
         x, y = body.x, body.y
         # Tail panel: tangent, length, collocation point.
         ex, ey = x[-1] - x[-2], y[-1] - y[-2]
         ell_t = math.hypot(ex, ey)
         ex, ey = ex / ell_t, ey / ell_t
         cxt, cyt = 0.5 * (x[-1] + x[-2]), 0.5 * (y[-1] + y[-2])
-
-        h = t - past[-1].t
-        w = self.wake
-        n_att = len(w.attached_xi)
+        n_att = len(self.wake.attached_xi)
         if self.shedding == "point":
             # On the trailing edge's path of the step, POINT_SHED_FRACTION of the way back.
-            xo, yo = self._body.x[-1], self._body.y[-1]
+            xo, yo = self.body.x[-1], self.body.y[-1]
             x_new = x[-1] + POINT_SHED_FRACTION * (xo - x[-1])
             y_new = y[-1] + POINT_SHED_FRACTION * (yo - y[-1])
-            seg = s0 = 0.0
-            xi_all = x_all = y_all = None
-            x_att = y_att = None
-        else:
-            # The sheet shed during the step: a uniform segment [s0, s0 + seg] (see shed_segment).
-            q = (self._u_tail[0] - body.u[-1]) * ex + (self._u_tail[1] - body.v[-1]) * ey
-            q = max(q, 0.0)  # never place it upstream onto the body
-            seg = h * q
-            s0 = shed_segment(ell_t, seg)
-            # Vortices still upstream of the tail node ride with the tail, one segment further a step.
-            xi_all = np.empty(n_att + 1)  # the attached ones, then the new segment's centre
-            xi_all[:n_att] = w.attached_xi
-            xi_all[:n_att] += seg
-            xi_all[n_att] = s0 + 0.5 * seg
-            x_all = cxt + xi_all * ex
-            y_all = cyt + xi_all * ey
-            x_att, y_att = x_all[:n_att], y_all[:n_att]
-            x_new = cxt + (s0 + 0.5 * seg) * ex  # the segment's centre: its impulse and far field
-            y_new = cyt + (s0 + 0.5 * seg) * ey
-        g_att = w.gamma[w.attached]
+            element = Shed(cxt, cyt, 0.0, x_new, y_new)
+            return _Placement(element, None, None, None, n_att, ex, ey, ell_t)
+        # The sheet shed during the step: a uniform segment [s0, s0 + seg] (see shed_segment).
+        q = (self._u_tail[0] - body.u[-1]) * ex + (self._u_tail[1] - body.v[-1]) * ey
+        q = max(q, 0.0)  # never place it upstream onto the body
+        seg = h * q
+        s0 = shed_segment(ell_t, seg)
+        # Vortices still upstream of the tail node ride with the tail, one segment further a step.
+        xi_all = np.empty(n_att + 1)  # the attached ones, then the new segment's centre
+        xi_all[:n_att] = self.wake.attached_xi
+        xi_all[:n_att] += seg
+        xi_all[n_att] = s0 + 0.5 * seg
+        x_all = cxt + xi_all * ex
+        y_all = cyt + xi_all * ey
+        x_new = cxt + (s0 + 0.5 * seg) * ex  # the segment's centre: its impulse and far field
+        y_new = cyt + (s0 + 0.5 * seg) * ey
+        element = Shed(cxt + s0 * ex, cyt + s0 * ey, seg, x_new, y_new)
+        return _Placement(element, xi_all, x_all, y_all, n_att, ex, ey, ell_t)
 
-        # The wake's velocity at the collocation points (cx, cy) and at the node vortices.
-        N = body.panels
+    def _wake_at_body(self, body: BodyState, place: _Placement) -> tuple[np.ndarray, ...]:
+        """The wake's velocity at the N collocation points followed by the N node vortices (u, v),
+        and the frozen wake's share of it at the node vortices (u, v)."""
+        x, y, N, w = body.x, body.y, body.panels, self.wake
         px = np.concatenate((0.5 * (x[1:] + x[:-1]), x[:N]))
         py = np.concatenate((0.5 * (y[1:] + y[:-1]), y[:N]))
         uw, vw = np.zeros(px.shape[0]), np.zeros(px.shape[0])
         w.add_frozen_velocity(px, py, uw, vw)
         u_frozen, v_frozen = uw[N:].copy(), vw[N:].copy()
         add_induced_velocity(px, py, w.x[w.free], w.y[w.free], w.gamma[w.free], 0.0, uw, vw)
-        if n_att:
-            add_induced_velocity(px, py, x_att, y_att, g_att, 0.0, uw, vw)
-        wake_circ = w.total_circulation()
-        free = newton is not None
-        if free:
-            nw = newton
-            slip_in = nw.slip if nw.slip is not None else past[-1].slip
-            args = (True, nw.lateral_free, nw.mass, nw.velocity_history, nw.extra_force)
-            args += (nw.drag_force, nw.drag_slope, slip_in)
-            gu, gv = nw.velocity_guess
-        else:
-            args = (False, True, _ZERO2, _ZERO2, _ZERO2, 0.0, 0.0, past[-1].slip)
-            gu = gv = 0.0
-        gamma, gamma_new, vel, mu, slip, load, f_p = panel_solve(
-            x,
-            y,
-            body.u,
-            body.v,
+        if place.attached:
+            g_att = w.gamma[w.attached]
+            add_induced_velocity(px, py, place.attached_x, place.attached_y, g_att, 0.0, uw, vw)
+        return uw, vw, u_frozen, v_frozen
+
+    @staticmethod
+    def _motion(dynamics: Dynamics | None, last_slip: np.ndarray) -> Motion:
+        """Newton's rows for the kernel (none when towed); the slip lagged from the last iterate, or
+        from the last committed solution."""
+        if dynamics is None:
+            return Motion(False, True, _ZERO2, _ZERO2, _ZERO2, 0.0, 0.0, last_slip, 0.0, 0.0)
+        d = dynamics
+        slip = d.slip if d.slip is not None else last_slip
+        gu, gv = d.velocity_iterate
+        return Motion(
+            True,
+            d.lateral_free,
+            d.mass,
+            d.velocity_history,
+            d.extra_force,
+            d.drag_force,
+            d.drag_slope,
+            slip,
             gu,
             gv,
-            uw[:N],
-            vw[:N],
-            cxt + s0 * ex,
-            cyt + s0 * ey,
-            seg,
-            x_new,
-            y_new,
-            wake_circ,
-            w_now,
-            mu_hist,
-            self.rho,
-            *args,
         )
-        velocity = vel if free else None
 
-        # Leading-edge suction: the in-plane force on the node vortices, along the head tangent.
-        un, vn = uw[N:], vw[N:]
-        if seg > 1e-9 * ell_t:
-            ku, kv = segment_velocity(x[:N], y[:N], cxt + s0 * ex, cyt + s0 * ey, ex, ey, seg)
+    def _suction(self, body, place, un, vn, gamma, gamma_new, moved) -> np.ndarray:
+        """Leading-edge suction: the in-plane force on the node vortices, along the head tangent (N/m).
+
+        (un, vn): the wake's velocity at the node vortices (this array is completed in place with the
+        shed element's); moved: the solved reference velocity less the iterate (the node vortices
+        move with the solved one).
+        """
+        x, y, N, e = body.x, body.y, body.panels, place.element
+        if e.length > 1e-9 * place.ell:
+            ku, kv = segment_velocity(x[:N], y[:N], e.xa, e.ya, place.ex, place.ey, e.length)
         else:
-            ku, kv = influence(x[:N], y[:N], np.array([x_new]), np.array([y_new]), 0.0)
+            ku, kv = influence(x[:N], y[:N], np.array([e.x]), np.array([e.y]), 0.0)
             ku, kv = ku[:, 0], kv[:, 0]
         un += gamma_new * ku
         vn += gamma_new * kv
-        # Node velocities: the shape's, plus the solved reference velocity (not the guess).
         f_t = self.rho * bound_vortex_force(
-            x, y, body.u[:N] + (vel[0] - gu), body.v[:N] + (vel[1] - gv), gamma[:N], un, vn
+            x, y, body.u[:N] + moved[0], body.v[:N] + moved[1], gamma[:N], un, vn
         )
         tx0, ty0 = x[1] - x[0], y[1] - y[0]
         norm0 = math.hypot(tx0, ty0)
-        suction = np.array([f_t * tx0 / norm0, f_t * ty0 / norm0])
+        return np.array([f_t * tx0 / norm0, f_t * ty0 / norm0])
 
+    def _impulse_force(
+        self, body, place, gamma, gamma_new, weights, imp_stack
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The vortex impulse rho sum Gamma (y, -x) over body and wake (kg/s per span) and the force
+        it gives, F = -d/dt impulse by the backward difference (N/m)."""
+        e = place.element
         imp = self.rho * (
-            np.array([gamma @ body.y + gamma_new * y_new, -(gamma @ body.x + gamma_new * x_new)])
-            + w.impulse(x_att, y_att)
+            np.array([gamma @ body.y + gamma_new * e.y, -(gamma @ body.x + gamma_new * e.x)])
+            + self.wake.impulse(place.attached_x, place.attached_y)
         )
-        f_i = -(w_now * imp + weights[:-1] @ imp_stack)
-        # Frozen vortices act on the body but no longer move: their impulse misses the drift the
-        # body would give them, which by action and reaction (exact kernel) is minus the frozen
-        # wake's force on the node vortices. Put it back, so that a freeze shifts no force.
-        g = gamma[:N]
-        f_i += self.rho * np.array([g @ v_frozen, -(g @ u_frozen)])
-        return FlowSolution(
-            t,
-            gamma,
-            gamma_new,
-            x_new,
-            y_new,
-            mu,
-            f_p,
-            f_i,
-            suction,
-            imp,
-            load,
-            slip,
-            velocity,
-            xi_all,
-            x_all,
-            y_all,
-            0.5 * ell_t,
-        )
+        return imp, -(weights[-1] * imp + weights[:-1] @ imp_stack)
 
     def commit(self, body: BodyState, sol: FlowSolution) -> None:
         """Accept a solution: add its shed vortex to the wake, freeze the far wake, keep history."""
@@ -502,7 +552,7 @@ class VortexFlow:
         self._last_dt2 = self._last_dt
         self._last_dt = sol.t - self.history[-1].t
         self.history = self.history[-BACKWARD_ORDER + 1 :] + [sol] if BACKWARD_ORDER > 1 else [sol]
-        self._body = body
+        self.body = body
         self.t = sol.t
         w.freeze_beyond(body.x[-1] - self.wake_cutoff, body.x[-1], body.y[-1], self.delta2)
         self._u_tail = self._fluid_velocity_at_tail(body, sol.gamma)

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 
+from .judge import MIN_PERIODS, STEADY_PERIODS
 from .schema import Spec
-from .steady import FAST_TOLERANCE, MIN_PERIODS, STEADY_PERIODS  # steady.run imports this module late
 
 RATE_WINDOW = 6  # residuals the decay rate is fitted over
 
@@ -40,7 +40,7 @@ def wake_periods(spec: Spec) -> float | None:
         from .linear import linear_result
 
         try:
-            U = linear_result(spec).get("U")
+            U = linear_result(spec).U
         except (ValueError, ArithmeticError):
             U = None
     if U is None or not math.isfinite(U) or U <= 0:
@@ -49,11 +49,15 @@ def wake_periods(spec: Spec) -> float | None:
 
 
 class WorkEstimate:
-    """The fraction of a steady-state run done, updated after each period (module docstring)."""
+    """The fraction of a steady-state run done, updated after each period (module docstring).
 
-    def __init__(self, spec: Spec):
+    ``fast_tolerance``: the tolerance the runner's accelerated start is judged against.
+    """
+
+    def __init__(self, spec: Spec, fast_tolerance: float):
         self.max_periods = spec.numerics.max_periods
         self.tolerance = spec.numerics.tolerance
+        self.fast_tolerance = fast_tolerance
         self.wake = wake_periods(spec)
         self.fraction = 0.0
         self._phase: bool | None = None  # True: the fast start
@@ -73,7 +77,7 @@ class WorkEstimate:
 
     def periods_left(self, k: int, fast: bool, residual: float) -> float:
         """Estimated periods still to run after period k (see the module docstring)."""
-        tol = FAST_TOLERANCE * self.tolerance if fast else self.tolerance
+        tol = self.fast_tolerance if fast else self.tolerance
         logs = [x for x in self._logs[2:] if math.isfinite(x)][-RATE_WINDOW:]
         if not math.isfinite(residual) or len(logs) < 2:
             left = float(MIN_PERIODS)

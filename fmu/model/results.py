@@ -1,14 +1,23 @@
 """The steady-state result of one simulation, as a pydantic model beside :class:`.schema.Spec`.
 
-:func:`.steady.run` returns its plain-dict form (``CaseResult.model_validate`` reads it back); the
-service's OpenAPI responses, the HTTP client and the CLI's field list all use this one model. Units:
-SI; forces per unit span. Fields not listed here (diagnostics such as ``wall_time`` or the Dask
+Both methods of the core return it, built in one place (:meth:`CaseResult.build`, which derives St,
+Re, Sw and A* and the towed coefficients): :func:`.steady.run` for the panel method and
+:func:`.linear.linear_result` for linear theory. Its JSON form (:meth:`CaseResult.document`) is what
+crosses a process boundary (a Dask worker, the service's store, ``--json``); the service's OpenAPI
+responses, the HTTP client and the CLI's field list use this one model. Units: SI; forces per unit
+span. Fields not listed here (diagnostics such as ``wall_time``, ``fast_start_periods`` or the Dask
 ``worker``) are kept as extras.
 """
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+import math
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr
+
+from . import __version__
+from .schema import Spec
 
 
 class CaseResult(BaseModel):
@@ -42,6 +51,74 @@ class CaseResult(BaseModel):
     wall_time: float | None = Field(None, description="wall time of the run [s]")
     study: str | None = Field(None, description="in a sweep: the study the case belongs to")
     hash: str | None = Field(None, description="in a sweep: content hash of the spec and model version")
+
+    # The Simulation the result came from, when the runner was asked to keep it (for figures and time
+    # series); never part of the document.
+    _simulation: Any = PrivateAttr(default=None)
+
+    @classmethod
+    def build(
+        cls,
+        spec: Spec,
+        *,
+        frequency: float,
+        amplitude: float,
+        periods: int,
+        converged: bool,
+        residual: float | None,
+        failure: str | None = None,
+        U: float | None = None,
+        thrust: float | None = None,
+        drag: float | None = None,
+        lift_amplitude: float | None = None,
+        **extras: Any,
+    ) -> CaseResult:
+        """The result of a run of ``spec`` at beat ``frequency`` (Hz) and tail excursion ``amplitude``
+        A (m, peak to peak): St = f A / U (None unless U > 0), Re = |U| L / nu, Sw = omega A L / nu,
+        A* = A / L; for a towed run with U > 0 also thrust_coefficient = thrust / q and, from the
+        lateral force's first-harmonic amplitude ``lift_amplitude`` (N/m),
+        lift_coefficient_amplitude = lift_amplitude / q, q = 0.5 rho U^2 L. A residual that is not
+        finite is None. ``extras``: further fields (method-specific diagnostics)."""
+        L, nu = spec.body.length, spec.fluid.viscosity
+        fields: dict[str, Any] = {
+            "St": None,
+            "Re": None,
+            "Sw": 2.0 * math.pi * frequency * amplitude * L / nu,
+            "A_star": amplitude / L,
+            "U": None,
+            "thrust": None,
+            "drag": None,
+            "periods": periods,
+            "converged": bool(converged),
+            "residual": residual if residual is not None and math.isfinite(residual) else None,
+            "failure": failure,
+            "spec": spec.model_dump(mode="json"),
+            "version": __version__,
+        }
+        if U is not None:
+            fields.update(
+                U=U,
+                thrust=thrust,
+                drag=drag,
+                Re=abs(U) * L / nu,
+                St=frequency * amplitude / U if U > 0 else None,
+            )
+        fields.update(extras)
+        if spec.motion.type == "towed" and U is not None and U > 0 and thrust is not None:
+            q = 0.5 * spec.fluid.density * U * U * L
+            fields["thrust_coefficient"] = thrust / q
+            if lift_amplitude is not None:
+                fields["lift_coefficient_amplitude"] = lift_amplitude / q
+        return cls(**fields)
+
+    def document(self) -> dict[str, Any]:
+        """The JSON-ready form: every field that was given (a free run has no towed coefficients)."""
+        return self.model_dump(exclude_unset=True)
+
+    @property
+    def simulation(self) -> Any:
+        """The Simulation this result came from, if the runner kept it (else None)."""
+        return self._simulation
 
 
 # The contract fields every result carries (a towed run adds TOWED_FIELDS); the rest are extras.

@@ -29,6 +29,7 @@ from pydantic import (
 MAX_A_STAR = 0.5
 MAX_HEAVE_OVER_CHORD = 0.5
 MAX_SLOPE = 0.99  # |dy/ds| of the wave; x' = -sqrt(1 - y'^2) must stay real and non-degenerate
+INPUTS = ("amplitude", "frequency", "cp", "alpha")  # what may change during a run (Spec.with_inputs)
 
 
 class _Model(BaseModel):
@@ -319,6 +320,23 @@ class Spec(_Model):
     @property
     def dt(self) -> float:
         return self.period / self.numerics.steps_per_period
+
+    def with_inputs(self, **inputs: float) -> Spec:
+        """This spec with co-simulation inputs applied, validated on the whole spec (pydantic
+        ValidationError naming the field and its range). Inputs (INPUTS): ``amplitude`` (m: the
+        wave's amplitude, or a heave/pitch plate's heave), ``frequency`` (Hz), ``cp`` and ``alpha``;
+        KeyError for any other name."""
+        unknown = set(inputs) - set(INPUTS)
+        if unknown:
+            raise KeyError(f"unknown inputs {sorted(unknown)}; allowed: {', '.join(INPUTS)}")
+        data = self.model_dump()
+        amplitude_field = "amplitude" if self.gait.type == "wave" else "heave"
+        for name, value in inputs.items():
+            if name in ("cp", "alpha"):
+                data["drag"][name] = value
+            else:
+                data["gait"][amplitude_field if name == "amplitude" else name] = value
+        return Spec.model_validate(data)
 
     def canonical_json(self) -> str:
         """JSON with defaults filled and keys sorted: the identity of a simulation."""

@@ -1,10 +1,11 @@
 """The step interface: one object holding the whole state of a swimmer, advanced a step at a time.
 
-``Simulation(spec)`` builds the gait and the flow; ``step()`` advances by the solver's own time step
-dt = 1 / (f0 * steps_per_period) (f0: the frequency at the start), ``advance(duration)`` by any
-duration (the last step is shortened so the time lands exactly). The steady-state runner, the FMU
-and the service all drive this object. Gait inputs and drag coefficients may be changed between
-steps with :meth:`set_inputs`; the beat phase is integrated from the frequency, so the shape stays
+``Simulation(spec)`` builds the gait (any :class:`.gaits.Gait`) and the flow; ``step()`` advances by
+the solver's own time step dt = 1 / (f0 * steps_per_period) (f0: the frequency at the start),
+``advance(duration)`` by any duration (the last step is shortened so the time lands exactly). The
+steady-state runner, the FMU and the service all drive this object. Gait inputs and drag
+coefficients may be changed between steps, only through :meth:`set_inputs` (validated on the whole
+spec, each with its ramp); the beat phase is integrated from the frequency, so the shape stays
 continuous when the frequency changes.
 
 Status: ``"ready"`` before the first step, ``"running"`` after, ``"failed"`` once the state became
@@ -18,8 +19,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .gaits import RigidPlate, TravellingWave
-from .panel import BACKWARD_ORDER, BodyState, FlowSolution, Newton, VortexFlow, backward_weights
+from .drag import drag_on
+from .gaits import Gait, gait_from_spec
+from .panel import BACKWARD_ORDER, BodyState, Dynamics, FlowSolution, VortexFlow, backward_weights
 from .schema import Spec
 
 RECORD_FIELDS = (
@@ -45,36 +47,14 @@ RECORD_FIELDS = (
 
 
 AMPLITUDE_RAMP_PERIODS = 1.0  # a new amplitude input is reached over this many beat periods
-NEWTON_TOL = 1e-10
-NEWTON_STALL = 1e-8
-NEWTON_MAX_ITER = 60
-
-
-def parasitic_drag(sim: Simulation, U: float) -> tuple[float, float]:
-    """Parasitic drag along x on a body moving at U (N/m), and its derivative dF/dU.
-
-    F_D = -0.5 rho (2L) U |U| (C_P + C_F), C_F = (4/3) alpha / sqrt(|U| L / nu); the friction part
-    is -(4/3) alpha rho sqrt(nu L) U |U|^(1/2), finite (and C^1) as U -> 0.
-    """
-    rho, L, nu = sim.spec.fluid.density, sim.spec.body.length, sim.spec.fluid.viscosity
-    cp, alpha = sim.inputs.cp, sim.inputs.alpha
-    a = abs(U)
-    k_f = (4.0 / 3.0) * alpha * rho * math.sqrt(nu * L)
-    force = -rho * L * cp * U * a - k_f * U * math.sqrt(a)
-    slope = -2.0 * rho * L * cp * a - 1.5 * k_f * math.sqrt(a)
-    return force, slope
+# Coupling of the flow and Newton's law within a step: a relaxed fixed-point iteration.
+COUPLING_TOL = 1e-10
+COUPLING_STALL = 1e-8
+COUPLING_MAX_ITER = 60
 
 
 class SimulationFailed(RuntimeError):
     """The state became non-finite; the simulation cannot go on."""
-
-
-def make_gait(spec: Spec) -> TravellingWave | RigidPlate:
-    g, L, N = spec.gait, spec.body.length, spec.numerics.panels
-    if g.type == "wave":
-        lam = g.wavelength if g.wavelength is not None else L
-        return TravellingWave(L, g.amplitude, lam, g.epsilon, N, spec.body.com)
-    return RigidPlate(L, g.heave, math.radians(g.pitch), math.radians(g.phase), g.pivot, N)
 
 
 @dataclass
@@ -88,19 +68,23 @@ class Inputs:
 
 
 class Simulation:
-    """A swimmer (free or towed) in a 2D inviscid fluid; see the module docstring."""
+    """A swimmer (free or towed) in a 2D inviscid fluid; see the module docstring.
 
-    def __init__(self, spec: Spec, initial_speed: float | None = None):
+    ``frequency_ramp_periods``: a new frequency input is reached over this many (new) beat periods
+    along a half cosine, the step's frequency taken at its midpoint (0, the default: at once; the FMU
+    ramps, so that a frequency step makes no force spike).
+    """
+
+    def __init__(self, spec: Spec, initial_speed: float | None = None, frequency_ramp_periods: float = 0.0):
         self.spec = spec
         L = spec.body.length
-        self.gait = make_gait(spec)
+        self.gait: Gait = gait_from_spec(spec)
         num = spec.numerics
         self.flow = VortexFlow(
             L, spec.fluid.density, num.vortex_core * L, num.wake_cutoff * L, shedding=num.shedding
         )
         self.dt = spec.dt
-        amp = spec.gait.amplitude if spec.gait.type == "wave" else spec.gait.heave
-        self.inputs = Inputs(amp, spec.gait.frequency, spec.drag.cp, spec.drag.alpha)
+        self.inputs = Inputs(self.gait.amplitude, spec.gait.frequency, spec.drag.cp, spec.drag.alpha)
         self.towed = spec.motion.type == "towed"
         # Inertia of the reference point along x and y (kg/m): both the body's mass, except that
         # the steady-state runner may lower the axial one for a fast start.
@@ -116,8 +100,13 @@ class Simulation:
         self._rec = np.empty((1024, len(RECORD_FIELDS)))  # one row per recorded instant
         self._n_rec = 0
         self.solution: FlowSolution | None = None
-        self._ramp: tuple[float, float, float, float] | None = None  # (t0, A0, A1, duration)
+        self.frequency_ramp_periods = frequency_ramp_periods
+        self._ramp: tuple[float, float, float, float] | None = None  # amplitude: (t0, A0, A1, duration)
+        self._f_ramp: tuple[float, float, float, float] | None = None  # frequency: (t0, f0, f1, duration)
         self._motion: list[tuple[np.ndarray, np.ndarray]] = []  # (position, velocity), last few
+        self.settled_at: float | None = (
+            None  # when the first wake vortices froze (s): the wake's transient ends
+        )
 
     @property
     def frozen_vortices(self) -> int:
@@ -129,27 +118,23 @@ class Simulation:
         """Change amplitude (m), frequency (Hz), cp or alpha from the next step on.
 
         Values are validated against the schema on the whole spec (pydantic ValidationError naming
-        the field and its range). The frequency acts at once (the phase is integrated, so the shape
-        stays continuous); a new amplitude is approached over AMPLITUDE_RAMP_PERIODS beat periods
-        (half-cosine ramp), with the ramp's rate in the body velocities, so shape and no-penetration stay
-        consistent (an instant change would make the spine jump).
+        the field and its range; nothing changes then). The frequency acts at once (the phase is
+        integrated, so the shape stays continuous), or along its ramp (``frequency_ramp_periods``);
+        a new amplitude is approached over AMPLITUDE_RAMP_PERIODS beat periods (half-cosine ramp),
+        with the ramp's rate in the body velocities, so shape and no-penetration stay consistent (an
+        instant change would make the spine jump).
         """
-        unknown = set(changes) - {"amplitude", "frequency", "cp", "alpha"}
-        if unknown:
-            raise KeyError(f"unknown inputs {sorted(unknown)}; allowed: amplitude, frequency, cp, alpha")
-        data = self.spec.model_dump()
-        amp_field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
-        for k, v in changes.items():
-            section, name = (
-                ("drag", k) if k in ("cp", "alpha") else ("gait", amp_field if k == "amplitude" else k)
-            )
-            data[section][name] = v
-        Spec.model_validate(data)
+        self.spec.with_inputs(**changes)  # validates, or raises
         if "amplitude" in changes and changes["amplitude"] != self.inputs.amplitude:
             a_now, _ = self.amplitude_at(self.t)
             ramp = AMPLITUDE_RAMP_PERIODS / changes.get("frequency", self.inputs.frequency)
             self._ramp = (self.t, a_now, float(changes["amplitude"]), ramp)
+        f_now = self.inputs.frequency
         self.inputs = replace(self.inputs, **{k: float(v) for k, v in changes.items()})
+        if "frequency" in changes and self.frequency_ramp_periods > 0.0:
+            f1 = float(changes["frequency"])
+            self._f_ramp = (self.t, f_now, f1, self.frequency_ramp_periods / f1)
+            self._ramp_frequency(self.t + 0.5 * self.dt)
 
     def amplitude_at(self, t: float) -> tuple[float, float]:
         """Gait amplitude (m) and its rate (m/s) at time t, following the current ramp."""
@@ -163,15 +148,33 @@ class Simulation:
         c = 0.5 * (1.0 - math.cos(math.pi * s))
         return a0 + (a1 - a0) * c, (a1 - a0) * 0.5 * math.pi * math.sin(math.pi * s) / duration
 
-    def _gait_with(self, amplitude: float):
-        field = "amplitude" if isinstance(self.gait, TravellingWave) else "heave"
-        if getattr(self.gait, field) != amplitude:
-            self.gait = replace(self.gait, **{field: amplitude})
-        return self.gait
+    def frequency_at(self, t: float) -> float:
+        """The beat frequency (Hz) at time t: the input, or the half-cosine ramp towards it."""
+        if self._f_ramp is None:
+            return self.inputs.frequency
+        t0, f0, f1, duration = self._f_ramp
+        s = min(max((t - t0) / duration, 0.0), 1.0)
+        return f0 + (f1 - f0) * 0.5 * (1.0 - math.cos(math.pi * s))
+
+    def _ramp_frequency(self, t_mid: float) -> None:
+        """Set the frequency of the coming step from the ramp at its midpoint t_mid (second order in
+        the phase); end the ramp once the midpoint is past it."""
+        if self._f_ramp is None:
+            return
+        self.inputs.frequency = self.frequency_at(t_mid)
+        if t_mid >= self._f_ramp[0] + self._f_ramp[3]:
+            self.inputs.frequency, self._f_ramp = self._f_ramp[2], None
 
     @property
     def omega(self) -> float:
+        """The beat's angular frequency 2 pi f (rad/s), f the current step's frequency."""
         return 2.0 * math.pi * self.inputs.frequency
+
+    def parasitic_drag(self, U: float) -> tuple[float, float]:
+        """The parasitic drag along x (N/m) at forward speed U (m/s) and its derivative, with the
+        current drag inputs (:func:`.drag.parasitic_drag`)."""
+        force, slope = drag_on(self.spec, U, self.inputs.cp, self.inputs.alpha)
+        return float(force), float(slope)
 
     # -- kinematics -----------------------------------------------------------------------------
     def body_state(
@@ -179,18 +182,16 @@ class Simulation:
     ) -> BodyState:
         """Nodes in the inertial frame at phase theta (and time t, for an amplitude ramp)."""
         amp, rate = self.amplitude_at(self.t if t is None else t)
-        x, y, u, v = self._gait_with(amp).shape(theta, self.omega)
+        self.gait = self.gait.with_amplitude(amp)
+        x, y, u, v = self.gait.shape(theta, self.omega)
         if rate:
             # d(shape)/dA by a central difference: the wave's x depends on A through sqrt(1 - y'^2).
             eps = 1e-6 * max(amp, 1e-3 * self.spec.body.length)
-            xp, yp, _, _ = replace(self.gait, **self._amp_kw(amp + eps)).shape(theta, self.omega)
-            xm, ym, _, _ = replace(self.gait, **self._amp_kw(amp - eps)).shape(theta, self.omega)
+            xp, yp, _, _ = self.gait.with_amplitude(amp + eps).shape(theta, self.omega)
+            xm, ym, _, _ = self.gait.with_amplitude(amp - eps).shape(theta, self.omega)
             u = u + rate * (xp - xm) / (2 * eps)
             v = v + rate * (yp - ym) / (2 * eps)
         return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1])
-
-    def _amp_kw(self, amplitude: float) -> dict:
-        return {"amplitude" if isinstance(self.gait, TravellingWave) else "heave": amplitude}
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, dt: float | None = None) -> None:
@@ -200,6 +201,7 @@ class Simulation:
         if self.status == "ready":
             self._start()
         h = self.dt if dt is None else dt
+        self._ramp_frequency(self.t + 0.5 * h)
         theta = self.theta + self.omega * h
         t = self.t + h
         try:
@@ -211,7 +213,7 @@ class Simulation:
                 sol = self.flow.solve(body, t)
             else:
                 self.flow.convect_wake(h)
-                position, velocity, body, sol = self._newton_step(t, theta)
+                position, velocity, body, sol = self._coupled_step(t, theta)
         except (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as exc:
             # A NaN or inf reaching the linear solve: numba's solver raises on it when compiled
             # without fastmath (FLEXSWIM_FASTMATH=0); with fastmath the NaN propagates to the check below.
@@ -220,28 +222,23 @@ class Simulation:
             raise SimulationFailed(self.failure) from exc
         self._accept(t, theta, position, velocity, body, sol)
 
-    def _newton_step(self, t: float, theta: float):
-        """Solve flow and Newton's law together at time t (fixed-point on the lagged terms).
+    def _coupled_step(self, t: float, theta: float):
+        """Solve the flow and Newton's law together at time t: a relaxed fixed-point iteration on the
+        velocity (the lagged drag, slip and suction terms), returning (position, velocity, body,
+        solution).
 
         Backward differences of the same order as the flow's give dU/dt and dX/dt = U. The
-        iteration stops once the velocity changes by < NEWTON_TOL of its scale; it converges in a
+        iteration stops once the velocity changes by < COUPLING_TOL of its scale; it converges in a
         few iterations because the added-mass coupling (the stiff part) is inside the linear solve.
         """
         past = self.flow.history[-BACKWARD_ORDER:]
-        times = tuple(p.t for p in past) + (t,)
-        w = backward_weights(times)
+        w = backward_weights(tuple(p.t for p in past) + (t,))
         hist = self._motion[-len(past) :]
         vel_hist = sum(wi * m[1] for wi, m in zip(w[:-1], hist, strict=True))
         pos_hist = sum(wi * m[0] for wi, m in zip(w[:-1], hist, strict=True))
-        lateral_free = isinstance(self.gait, TravellingWave)
-        guess = self.velocity.copy()
+        iterate = _Relaxation(self.velocity.copy(), self.inputs.frequency * self.spec.body.length)
         slip = None
         extra = np.zeros(2)
-        scale = max(float(np.abs(guess).max()), self.inputs.frequency * self.spec.body.length)
-        best = math.inf
-        stalled = 0
-        omega = 1.0  # Aitken (Irons-Tuck) relaxation factor
-        d_prev = None
         # The position comes from a predicted velocity (quadratic extrapolation of the last three)
         # and stays fixed while the velocity is iterated: with wake vortices close to a slow body,
         # moving the body with each iterate makes the map non-contractive. The error is that of
@@ -249,39 +246,25 @@ class Simulation:
         vel = [m[1] for m in hist]
         u_pred = 3 * vel[-1] - 3 * vel[-2] + vel[-3] if len(vel) >= 3 else vel[-1]
         position = (u_pred - pos_hist) / w[-1]
-        for _ in range(NEWTON_MAX_ITER):
+        for _ in range(COUPLING_MAX_ITER):
+            guess = iterate.value
             body = self.body_state(theta, position, guess, t)
-            drag, slope = parasitic_drag(self, guess[0])
-            newton = Newton(self.mass, vel_hist, guess, drag, slope, extra, slip, lateral_free)
-            sol = self.flow.solve(body, t, newton)
-            new = sol.velocity
-            change = float(np.abs(new - guess).max())
+            drag, slope = self.parasitic_drag(guess[0])
+            dynamics = Dynamics(
+                self.mass, vel_hist, guess, drag, slope, extra, slip, self.gait.lateral_recoil
+            )
+            sol = self.flow.solve(body, t, dynamics)
             slip = sol.slip
             if self.spec.numerics.leading_edge_suction:
                 extra = sol.suction
-            # Aitken's dynamic relaxation: plain steps where the fixed point contracts fast, damped
-            # ones where it oscillates (through the lagged drag and slip terms near U = 0).
-            d = new - guess
-            if d_prev is not None:
-                dd = d - d_prev
-                denom = float(dd @ dd)
-                if denom > 0.0:
-                    omega = min(max(-omega * float(d_prev @ dd) / denom, 0.05), 1.0)
-            guess = guess + omega * d
-            d_prev = d
-            if not np.isfinite(change):
+            if iterate.update(sol.velocity):
+                return position, iterate.value, self.body_state(theta, position, iterate.value, t), sol
+            if iterate.diverged:
                 break
-            # Converged, or stalled at round-off (no progress for 5 iterations, below 1e-8).
-            bound = max(scale, float(np.abs(new).max()))
-            stalled = stalled + 1 if change >= best else 0
-            best = min(best, change)
-            if change <= NEWTON_TOL * bound or (stalled >= 5 and best <= NEWTON_STALL * bound):
-                body = self.body_state(theta, position, guess, t)
-                return position, guess, body, sol
         self.status = "failed"
         self.failure = (
-            f"Newton coupling did not converge at t = {t:.6g} s (velocity change {change:.3g} m/s "
-            f"after {NEWTON_MAX_ITER} iterations)"
+            f"the coupling of the flow and Newton's law did not converge at t = {t:.6g} s (velocity "
+            f"change {iterate.change:.3g} m/s after {COUPLING_MAX_ITER} iterations)"
         )
         raise SimulationFailed(self.failure)
 
@@ -296,8 +279,7 @@ class Simulation:
         if self.towed:
             sol = self.flow.start(body, self.t)
         else:
-            lateral_free = isinstance(self.gait, TravellingWave)
-            sol = self.flow.start(body, self.t, self.mass, lateral_free)
+            sol = self.flow.start(body, self.t, self.mass, self.gait.lateral_recoil)
             self.velocity = self.velocity + sol.velocity
         self.status = "running"
         self.solution = sol
@@ -311,6 +293,8 @@ class Simulation:
             self.failure = f"non-finite flow solution at t = {t:.6g} s (step {self.steps + 1})"
             raise SimulationFailed(self.failure)
         self.flow.commit(body, sol)
+        if self.settled_at is None and self.flow.wake.first_active > 0:
+            self.settled_at = t
         self.t, self.theta, self.position, self.velocity = t, theta, position, velocity
         self.solution = sol
         self.steps += 1
@@ -336,7 +320,7 @@ class Simulation:
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
             return 0.0
-        body = self.flow._body
+        body = self.flow.body
         tx, ty = np.diff(body.x), np.diff(body.y)
         ell = np.hypot(tx, ty)
         nx, ny = -ty / ell, tx / ell  # the panels' normals, as in the kernels
@@ -362,7 +346,7 @@ class Simulation:
             sol.force_impulse[1],
             sol.suction[0],
             sol.suction[1],
-            -parasitic_drag(self, self.velocity[0])[0],
+            -self.parasitic_drag(self.velocity[0])[0],
             sol.bound_circulation,
             self.flow.total_circulation() if self.steps else sol.gamma.sum(),
             self.deformation_power(sol),
@@ -380,3 +364,41 @@ class Simulation:
     def record(self, name: str) -> np.ndarray:
         """One recorded time series (a view; see RECORD_FIELDS)."""
         return self._rec[: self._n_rec, RECORD_FIELDS.index(name)]
+
+
+class _Relaxation:
+    """The velocity iterate of the coupled step, with Aitken's (Irons-Tuck) dynamic relaxation: plain
+    steps where the fixed point contracts fast, damped ones where it oscillates (through the lagged
+    drag and slip terms near U = 0)."""
+
+    def __init__(self, start: np.ndarray, speed_scale: float):
+        self.value = start
+        self.scale = max(float(np.abs(start).max()), speed_scale)
+        self.factor = 1.0  # the relaxation factor
+        self.previous: np.ndarray | None = None  # the last update direction
+        self.change = math.inf
+        self.best = math.inf
+        self.stalled = 0
+        self.diverged = False
+
+    def update(self, new: np.ndarray) -> bool:
+        """Relax towards the solve's velocity ``new``; True once converged, or stalled at round-off
+        (no progress for 5 iterations, below COUPLING_STALL of the scale)."""
+        guess = self.value
+        change = float(np.abs(new - guess).max())
+        d = new - guess
+        if self.previous is not None:
+            dd = d - self.previous
+            denom = float(dd @ dd)
+            if denom > 0.0:
+                self.factor = min(max(-self.factor * float(self.previous @ dd) / denom, 0.05), 1.0)
+        self.value = guess + self.factor * d
+        self.previous = d
+        self.change = change
+        if not np.isfinite(change):
+            self.diverged = True
+            return False
+        bound = max(self.scale, float(np.abs(new).max()))
+        self.stalled = self.stalled + 1 if change >= self.best else 0
+        self.best = min(self.best, change)
+        return change <= COUPLING_TOL * bound or (self.stalled >= 5 and self.best <= COUPLING_STALL * bound)

@@ -13,13 +13,21 @@ import math
 
 import numpy as np
 from scipy.integrate import quad
-from scipy.special import hankel2, iv, kv
+from scipy.special import iv, kv
 
 
-def theodorsen(k: float) -> complex:
-    """Theodorsen's function C(k) = H1(k) / (H1(k) + i H0(k)), Hankel functions of the 2nd kind."""
-    h1, h0 = hankel2(1, k), hankel2(0, k)
-    return complex(h1 / (h1 + 1j * h0))
+def theodorsen(k: float | np.ndarray) -> complex | np.ndarray:
+    """Theodorsen's function C(k) for reduced frequency k > 0 (a number or an array, elementwise).
+
+    C(k) = H1(k) / (H1(k) + i H0(k)) with Hankel functions of the second kind; computed in the
+    equivalent form K_1(ik) / (K_0(ik) + K_1(ik)) of the modified Bessel functions (since
+    K_n(ik) = -(pi/2) i^(n+1) H_n(k) of the 2nd kind), which takes arrays of k as linear theory needs.
+    A complex number for a number, a complex array for an array.
+    """
+    z = 1j * np.asarray(k, dtype=float)
+    k0, k1 = kv(0, z), kv(1, z)
+    c = k1 / (k0 + k1)
+    return complex(c) if np.ndim(c) == 0 else c
 
 
 def theodorsen_lift(

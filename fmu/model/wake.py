@@ -18,8 +18,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from .kernels import MULTIPOLE_TERMS, add_induced_velocity, add_multipole_velocity, multipole_coefficients
+from .jit import JIT
+from .vortex import MULTIPOLE_TERMS, add_induced_velocity, add_multipole_velocity, multipole_coefficients
 
 CLUSTER_SIZE = 64
 
@@ -150,3 +152,31 @@ class Wake:
             add_induced_velocity(px, py, self.x[b], self.y[b], self.gamma[b], 0.0, u, v)
         if self.cluster_x.shape[0]:
             add_multipole_velocity(px, py, self.cluster_x, self.cluster_y, self.cluster_coef, u, v)
+
+
+@njit(**JIT)
+def adams_bashforth(x, y, u, v, u1, v1, u2, v2, age, dt, h1, h2, max_order):  # pragma: no cover
+    """Advance positions by dt with Adams-Bashforth, in place; shift the velocity history.
+
+    Per vortex, the order is 1 + (number of past velocities it has), capped at max_order; the
+    third-order formula needs three equal steps (h1 = h2 = dt), AB2 takes the step ratio dt / h1.
+    h1 = 0 means no previous step at all.
+    """
+    uniform = h1 > 0.0 and h2 > 0.0 and abs(h1 - dt) <= 1e-12 * dt and abs(h2 - dt) <= 1e-12 * dt
+    r = dt / h1 if h1 > 0.0 else 0.0
+    for i in range(x.shape[0]):
+        a = age[i]
+        if max_order >= 3 and uniform and a >= 2:
+            x[i] += dt * (23.0 / 12.0 * u[i] - 16.0 / 12.0 * u1[i] + 5.0 / 12.0 * u2[i])
+            y[i] += dt * (23.0 / 12.0 * v[i] - 16.0 / 12.0 * v1[i] + 5.0 / 12.0 * v2[i])
+        elif h1 > 0.0 and a >= 1:
+            x[i] += dt * ((1.0 + 0.5 * r) * u[i] - 0.5 * r * u1[i])
+            y[i] += dt * ((1.0 + 0.5 * r) * v[i] - 0.5 * r * v1[i])
+        else:
+            x[i] += dt * u[i]
+            y[i] += dt * v[i]
+        u2[i] = u1[i]
+        v2[i] = v1[i]
+        u1[i] = u[i]
+        v1[i] = v[i]
+        age[i] = a + 1

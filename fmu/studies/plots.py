@@ -22,6 +22,7 @@ import io
 from pathlib import Path
 
 import numpy as np
+from flexswim.fmu.model.results import CaseResult
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -49,29 +50,29 @@ def _thin(n: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, MAX_SAMPLES).round().astype(int))
 
 
-def run_plot_data(result: dict) -> dict:
-    """What the run figure needs, from a result with its "simulation" kept
+def run_plot_data(result: CaseResult) -> dict:
+    """What the run figure needs, from a result with its simulation kept
     (steady.run(keep_simulation=True)): the transient of U and V, the body and the free wake.
 
     A result with ``fast_start_periods`` (the beat periods of the runner's accelerated start) gives
     ``fast_start`` = {"end": s, "initial_speed": m/s}, drawn as a shaded span; else None.
     """
-    if "simulation" not in result:
+    sim = result.simulation
+    if sim is None:
         raise ValueError("the run figure needs the simulation (a panel run with keep_simulation=True)")
-    sim = result["simulation"]
     rec = sim.records()
     keep = _thin(len(rec["t"]))
     w = sim.flow.wake
     a = w.active
-    body = sim.flow._body
+    body = sim.flow.body
     return {
         "period": sim.spec.period,
         "t": rec["t"][keep].tolist(),
         "U": rec["U"][keep].tolist(),
         "V": rec["V"][keep].tolist(),
-        "St": result.get("St"),
-        "periods": result["periods"],
-        "converged": result["converged"],
+        "St": result.St,
+        "periods": result.periods,
+        "converged": result.converged,
         "time": sim.t,
         "body": [body.x.tolist(), body.y.tolist()],
         "wake": [w.x[a].tolist(), w.y[a].tolist(), w.gamma[a].tolist()],
@@ -80,11 +81,11 @@ def run_plot_data(result: dict) -> dict:
     }
 
 
-def _fast_start(result: dict, rec: dict) -> dict | None:
-    periods = result.get("fast_start_periods")
+def _fast_start(result: CaseResult, rec: dict) -> dict | None:
+    periods = (result.model_extra or {}).get("fast_start_periods")
     if not periods:
         return None
-    T = result["simulation"].spec.period
+    T = result.simulation.spec.period
     return {"end": float(periods * T), "initial_speed": float(rec["U"][0])}
 
 
@@ -144,6 +145,6 @@ def draw_run(data: dict, path=None, fmt: str | None = None):
     return path
 
 
-def plot_run(result: dict, path, fmt: str | None = None):
+def plot_run(result: CaseResult, path, fmt: str | None = None):
     """draw_run(run_plot_data(result), path, fmt): the run figure of a result with its simulation kept."""
     return draw_run(run_plot_data(result), path, fmt)

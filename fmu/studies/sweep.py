@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from flexswim.fmu import __version__
-from flexswim.fmu.model.results import RESULT_FIELDS
+from flexswim.fmu.model.results import RESULT_FIELDS, CaseResult
 from flexswim.fmu.model.schema import Spec
 
 from .cache import ResultCache
@@ -38,12 +38,13 @@ def run_case(
     progress: Callable[..., None] | None = None,
     keep_simulation: bool = False,
     reraise: tuple[type[BaseException], ...] = (),
-) -> dict:
+) -> CaseResult:
     """Run one case to steady state (in a worker, for the CLI's sweeps and the service alike).
 
     spec: a validated Spec or its JSON. progress(fraction, message) is called as the run goes on;
     an exception it raises whose type is in ``reraise`` (a cancellation, a time limit) propagates.
     Anything else never raises: a failure is a result with ``converged: false`` and its reason.
+    keep_simulation: keep the Simulation in the result (``result.simulation``) for figures.
     """
     from flexswim.fmu.model.steady import run
 
@@ -55,11 +56,14 @@ def run_case(
     except reraise:
         raise
     except Exception as exc:  # a worker must report, not crash
-        return {
-            "converged": False,
-            "failure": f"{type(exc).__name__}: {exc}",
-            "wall_time": time.perf_counter() - t,
-        }
+        return CaseResult(
+            converged=False, failure=f"{type(exc).__name__}: {exc}", wall_time=time.perf_counter() - t
+        )
+
+
+def case_document(spec_json: str) -> dict:
+    """A sweep's Dask task: :func:`run_case` of a spec's JSON, as the JSON-ready result document."""
+    return run_case(spec_json).document()
 
 
 def assemble_cases(cases: Iterable[tuple[str | None, Spec]], results: Iterable[dict]) -> list[dict]:
@@ -172,7 +176,7 @@ def run_sweep(
         client, engine = dask_client(scheduler, workers, scheduler_file, cluster, cases=len(todo))
         try:
             futures = {
-                client.submit(run_case, spec.model_dump_json(), key=f"flexswim-case-{k}", pure=False): k
+                client.submit(case_document, spec.model_dump_json(), key=f"flexswim-case-{k}", pure=False): k
                 for k, spec in todo.items()
             }
             for fut in as_completed(futures):

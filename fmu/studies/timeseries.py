@@ -98,7 +98,7 @@ def wake_snapshot(sim: Any) -> dict[str, Any]:
     """The last wake and body of a Simulation: {"t": s, "frozen": count, "x", "y": m, "gamma": m^2/s
     (every vortex, oldest first), "body_x", "body_y": m (spine nodes)}."""
     w = sim.flow.wake
-    body = sim.flow._body
+    body = sim.flow.body
     return {
         "t": float(sim.t),
         "frozen": int(w.first_active),

@@ -16,6 +16,7 @@ import pytest
 from flexswim.clients import client as client_module
 from flexswim.clients.cli import local, main
 from flexswim.fmu.model import steady
+from flexswim.fmu.model.results import CaseResult
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.studies import plots, sweep
 
@@ -84,14 +85,14 @@ def test_a_figure_that_fails_after_the_run_keeps_the_json(monkeypatch, tmp_path)
     # A stub run (converged) and a figure that cannot be written: the JSON is still printed, whole,
     # and the failure is one line on stderr with exit code 1 (the run itself was fine).
     spec = Spec()
-    canned = {
-        "St": 0.2,
-        "U": 1.0,
-        "converged": True,
-        "spec": spec.model_dump(mode="json"),
-        "simulation": None,
-    }
-    monkeypatch.setattr(steady, "run", lambda *a, **k: dict(canned))
+    canned = {"St": 0.2, "U": 1.0, "converged": True, "spec": spec.model_dump(mode="json")}
+
+    def stub_run(*args, **kwargs):
+        result = CaseResult(**canned)
+        result._simulation = object()  # kept: the figure is attempted
+        return result
+
+    monkeypatch.setattr(steady, "run", stub_run)
 
     def disk_full(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -100,7 +101,7 @@ def test_a_figure_that_fails_after_the_run_keeps_the_json(monkeypatch, tmp_path)
     rc, out, err = cli("simulate", "--json", "--plot", str(tmp_path / "x.png"))
     assert rc == 1
     doc = json.loads(out)
-    assert doc == {k: v for k, v in canned.items() if k != "simulation"}
+    assert doc == canned
     assert err.count("\n") == 1 and "cannot write --plot" in err and "No space left" in err
 
 
@@ -290,7 +291,7 @@ def test_the_cli_figure_shades_where_the_fast_start_ended(monkeypatch, tmp_path)
     seen = {}
 
     def plot_run(result, path, fmt):
-        periods = result.get("fast_start_periods", 0)
+        periods = (result.model_extra or {}).get("fast_start_periods", 0)
         seen.update(periods=periods, fmt=fmt, data=plots.run_plot_data(result))
 
     monkeypatch.setattr(plots, "plot_run", plot_run)

@@ -68,7 +68,7 @@ def _kill_the_worker_of_a_running_job(http, proc, spec: dict) -> tuple[str, psut
 
 
 def _reference(spec: dict) -> dict:
-    return run(Spec.model_validate(spec))
+    return run(Spec.model_validate(spec)).document()
 
 
 @pytest.fixture(scope="module")

@@ -143,9 +143,9 @@ def _steady(doc: dict, extra: dict) -> dict:
 
     spec = _spec(doc, extra.get("max_periods"))
     result = run(spec, accelerate=not extra.get("cold", False), keep_simulation=True)
-    sim = result.pop("simulation", None)
+    sim = result.simulation
     out: dict = {}
-    for key, value in result.items():
+    for key, value in result.document().items():
         if key not in ("wall_time", "spec", "version"):
             _flatten(key, value, out)
     if sim is not None:

@@ -118,4 +118,4 @@ def expire_leases(db, job_id: str) -> None:
 def real_result(spec_json: str) -> dict:
     from flexswim.fmu.studies.sweep import run_case
 
-    return run_case(spec_json) | {"_figures": {}}
+    return run_case(spec_json).document() | {"_figures": {}}

@@ -453,7 +453,15 @@ def test_the_fmu_carries_the_model_core_and_its_face_only_and_runs_its_own_copy(
     with zipfile.ZipFile(fmu_path) as z:
         names = [n for n in z.namelist() if n.startswith("resources/")]
     core = {n.split("/")[2] for n in names if n.startswith("resources/flexswim_model/")}
-    assert {"schema.py", "kernels.py", "panel.py", "simulation.py", "steady.py", "linear.py"} <= core
+    assert {
+        "schema.py",
+        "lattice.py",
+        "vortex.py",
+        "panel.py",
+        "simulation.py",
+        "steady.py",
+        "linear.py",
+    } <= core
     assert "resources/flexswim_swimmer_fmu.py" in names
     for unwanted in ("studies", "figures", "sweep", "fits", "service", "clients"):
         assert not any(unwanted in n for n in names), unwanted

@@ -16,7 +16,7 @@ from flexswim.fmu.model import linear
 from flexswim.fmu.model.results import RESULT_FIELDS, TOWED_FIELDS, CaseResult
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.theory import garrick_heave_thrust_coefficient, theodorsen, theodorsen_lift
-from scipy.special import exp1
+from scipy.special import exp1, hankel2
 
 RHO = 1000.0
 
@@ -69,9 +69,13 @@ def theodorsen_moment_mid_chord(k, U, chord, rho, heave, pitch, pivot):
 
 
 def test_theodorsen_function_modified_bessel_form_equals_hankel_form():
-    """C(k) = K1(ik)/(K0(ik) + K1(ik)) (used by linear.py) equals H1/(H1 + i H0) (theory.py)."""
-    for k in (0.01, 0.1, 0.5, 1.0, 3.0, 20.0):
-        assert abs(complex(linear.theodorsen(k)) - theodorsen(k)) < 1e-12
+    """theory.theodorsen, computed as K1(ik)/(K0(ik) + K1(ik)), equals Theodorsen's H1/(H1 + i H0)
+    (Hankel functions of the second kind), for numbers and for an array of k."""
+    ks = np.array([0.01, 0.1, 0.5, 1.0, 3.0, 20.0])
+    hankel = hankel2(1, ks) / (hankel2(1, ks) + 1j * hankel2(0, ks))
+    assert np.abs(theodorsen(ks) - hankel).max() < 1e-12
+    for k, c in zip(ks, hankel, strict=True):
+        assert isinstance(theodorsen(float(k)), complex) and abs(theodorsen(float(k)) - c) < 1e-12
 
 
 @pytest.mark.parametrize("k", [0.05, 0.3, 1.0, 4.0])
@@ -119,10 +123,10 @@ def test_towed_heave_spec_gives_garrick_and_theodorsen_coefficients():
         r = linear.linear_result(spec)
         q = 0.5 * RHO * U * U * L
         ct = garrick_heave_thrust_coefficient(k, h0 / (0.5 * L)) if suction else 0.0
-        assert abs(r["thrust_coefficient"] - ct) <= 1e-6 * garrick_heave_thrust_coefficient(k, h0 / (0.5 * L))
+        assert abs(r.thrust_coefficient - ct) <= 1e-6 * garrick_heave_thrust_coefficient(k, h0 / (0.5 * L))
         lift = abs(theodorsen_lift(k, U, L, RHO, h0, 0.0, 0.25)) / q
-        assert abs(r["lift_coefficient_amplitude"] - lift) <= 1e-6 * lift
-        assert r["A_star"] == pytest.approx(2 * h0 / L, rel=1e-12)
+        assert abs(r.lift_coefficient_amplitude - lift) <= 1e-6 * lift
+        assert r.A_star == pytest.approx(2 * h0 / L, rel=1e-12)
 
 
 # --- the integral equation and the closed-form integrals ----------------------------------------
@@ -282,9 +286,9 @@ def test_st_over_a_star_at_tiny_amplitude_equals_p_limit():
         p = linear.p_limit(wave_spec(com=com))
         for a_star in (1e-4, 0.2):
             r = linear.linear_result(wave_spec(a_star=a_star, com=com))
-            assert r["converged"] and r["method"] == "linear"
-            assert abs(r["St"] / r["A_star"] - p) <= 1e-9 * p
-            assert abs(r["thrust"]) <= 1e-9 * r["power"] / r["U"]
+            assert r.converged and r.method == "linear"
+            assert abs(r.St / r.A_star - p) <= 1e-9 * p
+            assert abs(r.thrust) <= 1e-9 * r.power / r.U
 
 
 @pytest.mark.parametrize("cp,alpha", [(0.01, 0.0), (0.1, 0.0), (0.0, 4.0)])
@@ -293,19 +297,19 @@ def test_thrust_balances_drag_at_the_returned_speed(cp, alpha):
     which is below the drag-free speed."""
     spec = wave_spec(cp=cp, alpha=alpha, length=0.08, mass=0.08, frequency=5.0)
     r = linear.linear_result(spec)
-    U, L, nu = r["U"], 0.08, 1e-6
+    U, L, nu = r.U, 0.08, 1e-6
     drag = 0.5 * RHO * 2 * L * U * U * (cp + (4 / 3) * alpha / math.sqrt(U * L / nu))
-    assert r["converged"] and r["drag"] == pytest.approx(drag, rel=1e-12)
-    assert abs(r["thrust"] - drag) <= 1e-9 * drag
+    assert r.converged and r.drag == pytest.approx(drag, rel=1e-12)
+    assert abs(r.thrust - drag) <= 1e-9 * drag
     free = linear.linear_result(wave_spec(length=0.08, mass=0.08, frequency=5.0))
-    assert U < free["U"]
+    assert U < free.U
 
 
 def test_pressure_drag_law_depends_on_cp_over_a_star_squared_only():
     """Quadratic thrust and C_F = 0: St/A* is a function of C_P / A*^2 alone (1e-9)."""
     a = linear.linear_result(wave_spec(a_star=0.05, cp=0.003))
     b = linear.linear_result(wave_spec(a_star=0.1, cp=0.012))
-    assert abs(a["St"] / a["A_star"] - b["St"] / b["A_star"]) <= 1e-9 * a["St"] / a["A_star"]
+    assert abs(a.St / a.A_star - b.St / b.A_star) <= 1e-9 * a.St / a.A_star
 
 
 def test_mass_dependence_of_p():
@@ -340,16 +344,16 @@ def test_heavy_body_tends_to_the_towed_swimmer():
 
 def test_result_has_the_contract_fields():
     r = linear.linear_result(wave_spec(cp=0.01))
-    assert set(RESULT_FIELDS) <= set(r)
-    assert r["periods"] == 0 and r["residual"] == 0.0 and r["failure"] is None and r["converged"]
-    assert r["St"] == pytest.approx(1.0 * 0.2 / r["U"], rel=1e-14)
-    assert r["Re"] == pytest.approx(r["U"] * 1.0 / 1e-6, rel=1e-14)
-    assert r["Sw"] == pytest.approx(2 * math.pi * 0.2 / 1e-6, rel=1e-14)
-    CaseResult.model_validate(r)
+    assert set(RESULT_FIELDS) <= set(r.document())
+    assert r.periods == 0 and r.residual == 0.0 and r.failure is None and r.converged
+    assert r.St == pytest.approx(1.0 * 0.2 / r.U, rel=1e-14)
+    assert r.Re == pytest.approx(r.U * 1.0 / 1e-6, rel=1e-14)
+    assert r.Sw == pytest.approx(2 * math.pi * 0.2 / 1e-6, rel=1e-14)
+    assert isinstance(r, CaseResult) and CaseResult.model_validate(r.document()) == r
     towed = Spec.model_validate({**wave_spec().model_dump(), "motion": {"type": "towed", "speed": 1.2}})
     rt = linear.linear_result(towed)
-    assert set(TOWED_FIELDS) <= set(rt) and rt["U"] == 1.2
-    assert rt["thrust_coefficient"] == pytest.approx(rt["thrust"] / (0.5 * RHO * 1.44), rel=1e-14)
+    assert set(TOWED_FIELDS) <= set(rt.document()) and rt.U == 1.2
+    assert rt.thrust_coefficient == pytest.approx(rt.thrust / (0.5 * RHO * 1.44), rel=1e-14)
 
 
 def test_specs_without_a_self_propelled_state_give_a_reason():
@@ -359,7 +363,7 @@ def test_specs_without_a_self_propelled_state_give_a_reason():
     heave = Spec.model_validate({"gait": {"type": "heave_pitch", "heave": 0.01, "pitch": 0.0}})
     still = Spec.model_validate({"motion": {"type": "towed", "speed": 0.0}})
     for r in (zero, linear.linear_result(heave), linear.linear_result(still)):
-        assert r["converged"] is False and r["failure"] and r["U"] is None
+        assert r.converged is False and r.failure and r.U is None
     with pytest.raises(ValueError, match="no self-propelled state"):
         linear.p_limit(heave)
 

@@ -56,8 +56,8 @@ def test_towed_wave_swimmer_pressure_thrust_and_lateral_force_converge_to_linear
     0.9 % and 0.6 %); the 80-panel values themselves are within 3.5 % and 2.5 %."""
     U = 2 * math.pi / sigma
     lin = linear_result(towed(sigma, method="linear"))
-    thrust_lin = lin["thrust"]
-    lift_lin = lin["lift_coefficient_amplitude"] * 0.5 * 1000.0 * U * U
+    thrust_lin = lin.thrust
+    lift_lin = lin.lift_coefficient_amplitude * 0.5 * 1000.0 * U * U
     (t40, l40), (t80, l80) = panel_forces(sigma, 40), panel_forces(sigma, 80)
     assert abs(t80 / thrust_lin - 1) < 0.035 and abs(l80 / lift_lin - 1) < 0.025
     # First order: the 40-panel error is about twice the 80-panel one (ratio in [1.5, 3]).
@@ -74,8 +74,8 @@ def test_free_swimmer_small_amplitude_limit_is_linear_theory_p():
     for panels in (40, 80):
         spec = {"gait": {"amplitude": a}, "numerics": {"panels": panels, "steps_per_period": 2 * panels}}
         r = run(Spec.model_validate(spec))
-        assert r["converged"], r["failure"]
-        sts.append(r["St"] / a)
+        assert r.converged, r.failure
+        sts.append(r.St / a)
     p = p_limit(Spec.model_validate({}))
     assert 2 * sts[1] - sts[0] == pytest.approx(p, rel=0.01), (sts, p)
     assert np.all(np.asarray(sts) < p)  # approached from below, as the resolution study shows

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from flexswim.fmu.model import linear
 from flexswim.fmu.model.gaits import RigidPlate
-from flexswim.fmu.model.kernels import segment_velocity, shed_segment
+from flexswim.fmu.model.lattice import shed_segment
 from flexswim.fmu.model.panel import BodyState, VortexFlow
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.theory import (
@@ -23,6 +23,7 @@ from flexswim.fmu.model.theory import (
     wagner,
     wagner_jones,
 )
+from flexswim.fmu.model.vortex import segment_velocity
 from support.physics import RHO, harmonic, last_period, plate_spec, run_periods
 
 
@@ -138,7 +139,7 @@ def test_shed_segment_solves_the_lattice_condition():
 
 
 def test_segment_velocity_is_the_integral_of_point_vortices():
-    from flexswim.fmu.model.kernels import influence
+    from flexswim.fmu.model.vortex import influence
 
     px, py = np.array([0.3, -0.2]), np.array([0.1, 0.05])
     u, v = segment_velocity(px, py, 0.0, 0.0, 0.6, 0.8, 0.5)

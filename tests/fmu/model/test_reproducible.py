@@ -1,4 +1,4 @@
-"""Bit-identical numbers in every execution context on one machine (fmu/model/kernels.py, module
+"""Bit-identical numbers in every execution context on one machine (fmu/model/jit.py, module
 docstring): the same spec gives the same bits whatever the memory layout of the process.
 
 The reference is the same computation in another process (or at another address): exact equality, no
@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 import pytest
-from flexswim.fmu.model import kernels
+from flexswim.fmu.model import vortex
 
 TRACE = """
 import hashlib, sys
@@ -54,7 +54,7 @@ def test_the_biot_savart_sum_does_not_depend_on_alignment(targets, sources):
     out = set()
     for offset in range(8):  # every alignment modulo 64 bytes
         u, v = _at(np.zeros(targets), offset), _at(np.zeros(targets), (offset + 3) % 8)
-        kernels.add_induced_velocity(
+        vortex.add_induced_velocity(
             _at(tx, offset), _at(ty, (offset + 1) % 8), _at(sx, (offset + 2) % 8), _at(sy, offset),
             _at(sg, (offset + 5) % 8), 1e-4, u, v,
         )  # fmt: skip

@@ -43,6 +43,7 @@ import math
 import signal
 
 import pytest
+from flexswim.fmu.model.results import CaseResult
 from flexswim.fmu.model.schema import MAX_SLOPE, Spec
 from flexswim.fmu.model.steady import run
 from flexswim.fmu.studies.sweep import run_case
@@ -157,20 +158,20 @@ def spec_of(sections: dict) -> Spec:
     return Spec.model_validate({**sections, "numerics": NUMERICS})
 
 
-def check_result(result: dict, spec: Spec) -> None:
+def check_result(result: CaseResult, spec: Spec) -> None:
     """The pass condition of the module docstring (the progress check aside)."""
-    json.dumps(result, allow_nan=False)  # ValueError on any NaN or inf
-    assert 1 <= result["periods"] <= spec.numerics.max_periods
-    if result["converged"]:
-        assert result["failure"] is None
-        assert math.isfinite(result["U"])
-        if result["U"] > 0:
-            assert math.isfinite(result["St"]) and result["St"] > 0
+    json.dumps(result.document(), allow_nan=False)  # ValueError on any NaN or inf
+    assert 1 <= result.periods <= spec.numerics.max_periods
+    if result.converged:
+        assert result.failure is None
+        assert math.isfinite(result.U)
+        if result.U > 0:
+            assert math.isfinite(result.St) and result.St > 0
         else:
-            assert result["St"] is None
-        assert result["residual"] is not None and math.isfinite(result["residual"])
+            assert result.St is None
+        assert result.residual is not None and math.isfinite(result.residual)
     else:
-        assert isinstance(result["failure"], str) and result["failure"].strip(), result
+        assert isinstance(result.failure, str) and result.failure.strip(), result
 
 
 def test_the_amplitude_cases_are_inside_the_slope_limit():
@@ -193,10 +194,10 @@ def test_extreme_spec_converges_or_fails_with_a_reason(sections):
     check_result(result, spec)
     # Sw and A* as intended (Sw through the viscosity, A the tail amplitude).
     A = spec.gait.amplitude
-    assert result["A_star"] == pytest.approx(A)
-    assert result["Sw"] == pytest.approx(2 * math.pi * A / spec.fluid.viscosity)
+    assert result.A_star == pytest.approx(A)
+    assert result.Sw == pytest.approx(2 * math.pi * A / spec.fluid.viscosity)
     # The worker's time limit and cancellation act in the progress callback: once per period.
-    assert len(calls) == result["periods"]
+    assert len(calls) == result.periods
     assert all(math.isfinite(c) and 0.0 <= c < 1.0 for c in calls)
     assert calls == sorted(calls)
 
@@ -215,4 +216,4 @@ def test_the_worker_entry_point_returns_the_same_result(name):
         direct = run(spec)
     check_result(via_worker, spec)
     for key in ("converged", "failure", "periods", "St", "U", "residual"):
-        assert via_worker[key] == direct[key], key
+        assert getattr(via_worker, key) == getattr(direct, key), key

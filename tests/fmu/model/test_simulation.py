@@ -18,7 +18,7 @@ def shapes(sim, steps):
     out = []
     for _ in range(steps):
         sim.step()
-        body = sim.flow._body
+        body = sim.flow.body
         out.append((body.x - sim.position[0], body.y - sim.position[1], body.u - sim.velocity[0], body.v))
     return out
 

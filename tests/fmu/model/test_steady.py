@@ -34,13 +34,13 @@ def test_stable_at_small_mass_ratios_and_the_recoil_follows_the_added_mass():
     light = run(free(cp=0.01, length=0.08, mass=0.08))
     lightest = run(free(cp=0.01, mass=10.0))
     for r in (heavy, light, lightest):
-        assert r["converged"], r["failure"]
-        assert math.isfinite(r["St"]) and 0.05 < r["St"] < 1.0
+        assert r.converged, r.failure
+        assert math.isfinite(r.St) and 0.05 < r.St < 1.0
     scaled = run(free(cp=0.01, mass=12.5))
-    assert scaled["St"] == pytest.approx(light["St"], rel=1e-9)
+    assert scaled.St == pytest.approx(light.St, rel=1e-9)
     m_a = added_mass_normal(1.0, 1000.0)
     predicted = (m_a + 100.0) / (m_a + 12.5)
-    assert scaled["V_amplitude"] / heavy["V_amplitude"] == pytest.approx(predicted, rel=0.03)
+    assert scaled.V_amplitude / heavy.V_amplitude == pytest.approx(predicted, rel=0.03)
 
 
 @pytest.mark.slow
@@ -58,11 +58,11 @@ def test_steady_speed_depends_on_the_mass_ratio_only_through_the_recoil(a_star, 
     sts = {}
     for ratio in (0.1, 0.0125, 0.01):
         r = run(free(amplitude=a_star, cp=cp, mass=1000.0 * ratio, max_periods=500))
-        assert r["converged"], r["failure"]
-        sts[ratio] = r["St"]
+        assert r.converged, r.failure
+        sts[ratio] = r.St
     assert sts[0.0125] == pytest.approx(sts[0.01], rel=2e-3)
     linear = {
-        ratio: linear_result(free(amplitude=a_star, cp=cp, mass=1000.0 * ratio, method="linear"))["St"]
+        ratio: linear_result(free(amplitude=a_star, cp=cp, mass=1000.0 * ratio, method="linear")).St
         for ratio in (0.1, 0.01)
     }
     change, predicted = sts[0.1] / sts[0.01] - 1, linear[0.1] / linear[0.01] - 1
@@ -75,8 +75,8 @@ def test_steady_speed_depends_on_the_mass_ratio_only_through_the_recoil(a_star, 
 def test_cold_and_accelerated_starts_agree(a_star, cp):
     spec = free(amplitude=a_star, cp=cp)
     fast, cold = run(spec, accelerate=True), run(spec, accelerate=False)
-    assert fast["converged"] and cold["converged"]
-    assert fast["St"] == pytest.approx(cold["St"], rel=0.005)
+    assert fast.converged and cold.converged
+    assert fast.St == pytest.approx(cold.St, rel=0.005)
 
 
 @pytest.mark.slow
@@ -88,9 +88,9 @@ def test_without_drag_st_does_not_depend_on_viscosity_and_st_over_a_is_constant(
     viscous = free(amplitude=0.05, mass=10.0).model_dump()
     viscous["fluid"]["viscosity"] = 1e-4
     b = run(Spec.model_validate(viscous))
-    assert b["Sw"] == pytest.approx(a["Sw"] / 100)
-    assert b["St"] == a["St"]
-    ratios = [run(free(amplitude=s, mass=10.0))["St"] / s for s in (0.01, 0.02)] + [a["St"] / 0.05]
+    assert b.Sw == pytest.approx(a.Sw / 100)
+    assert b.St == a.St
+    ratios = [run(free(amplitude=s, mass=10.0)).St / s for s in (0.01, 0.02)] + [a.St / 0.05]
     assert max(ratios) - min(ratios) < 0.01 * ratios[0], ratios
     assert abs(ratios[0] - ratios[1]) < 0.005 * ratios[0], ratios
 
@@ -99,7 +99,7 @@ def test_without_drag_st_does_not_depend_on_viscosity_and_st_over_a_is_constant(
 def test_pressure_drag_balance_tends_to_st_squared_proportional_to_cp():
     """At large C_P, thrust ~ St^2 balances drag ~ C_P: d ln St / d ln C_P rises towards 1/2."""
     cps = [0.01, 0.04, 0.16, 0.64]
-    st = [run(free(cp=c))["St"] for c in cps]
+    st = [run(free(cp=c)).St for c in cps]
     slopes = np.diff(np.log(st)) / np.diff(np.log(cps))
     assert np.all(np.diff(slopes) > 0), slopes
     assert 0.4 < slopes[-1] <= 0.55, slopes
@@ -108,18 +108,18 @@ def test_pressure_drag_balance_tends_to_st_squared_proportional_to_cp():
 @pytest.mark.slow
 def test_skin_friction_weighs_more_at_low_reynolds_number():
     """alpha = 4, C_P = 0 (laminar setup, L = 0.08 m): St grows as Sw falls (frequency lowered)."""
-    sts = [run(free(alpha=4.0, length=0.08, mass=0.08, frequency=f))["St"] for f in (4.0, 1.0, 0.25)]
+    sts = [run(free(alpha=4.0, length=0.08, mass=0.08, frequency=f)).St for f in (4.0, 1.0, 0.25)]
     assert sts[0] < sts[1] < sts[2], sts
 
 
 def test_failures_are_results_not_exceptions(monkeypatch):
     short = run(free(max_periods=2))
-    assert short["converged"] is False and "not steady after 2 periods" in short["failure"]
+    assert short.converged is False and "not steady after 2 periods" in short.failure
 
     def broken(sim, U):
         return float("nan"), 0.0
 
-    monkeypatch.setattr(simulation, "parasitic_drag", broken)
+    monkeypatch.setattr(simulation.Simulation, "parasitic_drag", broken)
     r = run(free(cp=0.01))
-    assert r["converged"] is False
-    assert "non-finite" in r["failure"] or "did not converge" in r["failure"]
+    assert r.converged is False
+    assert "non-finite" in r.failure or "did not converge" in r.failure

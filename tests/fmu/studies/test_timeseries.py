@@ -95,19 +95,19 @@ def test_the_deformation_power_agrees_with_linear_theory_and_exceeds_the_thrust_
     data["numerics"] = {"panels": 12, "steps_per_period": 20, "max_periods": 40, "tolerance": 0.01}
     spec = Spec.model_validate(data)
     result = run(spec, keep_simulation=True)
-    assert result["converged"]
-    s = ts.series_from_simulation(result["simulation"])
+    assert result.converged
+    s = ts.series_from_simulation(result.simulation)
     P, T, U = (s[k][-20:].mean() for k in ("power", "thrust", "U"))
     linear = linear_result(
         spec.model_copy(update={"numerics": spec.numerics.model_copy(update={"method": "linear"})})
     )
     assert P > U * T > 0
-    assert P == pytest.approx(linear["power"], rel=0.25)
+    assert P == pytest.approx(linear.power, rel=0.25)
 
 
 def test_every_sample_is_in_the_series_with_a_finite_power():
     spec = Spec.model_validate({"numerics": {"panels": 10, "steps_per_period": 16, "max_periods": 2}})
-    s = ts.series_from_simulation(run(spec, keep_simulation=True)["simulation"])
+    s = ts.series_from_simulation(run(spec, keep_simulation=True).simulation)
     assert len(s["t"]) == 2 * 16 + 1 and all(np.isfinite(s[k]).all() for k in ts.COLUMNS)
     assert s["power"][0] == 0.0 and (s["power"][1:] != 0.0).all()  # nothing solved at t = 0
 
