@@ -17,8 +17,9 @@ import sys
 from flexswim.fmu.model.schema import format_validation_error, one_line
 from pydantic import ValidationError
 
+from .errors import UsageError
 from .options import spec_options
-from .parser import UsageError, build_parser
+from .parser import build_parser
 from .remote import ServiceUnreachable
 
 __all__ = ["build_parser", "main", "spec_options"]

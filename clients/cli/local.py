@@ -20,8 +20,8 @@ from flexswim.fmu.model.results import RESULT_FIELDS, TOWED_FIELDS, CaseResult
 from flexswim.fmu.model.schema import one_line
 from pydantic import ValidationError
 
+from .errors import UsageError
 from .options import read_spec_file, spec_from_args
-from .parser import UsageError
 
 # The rows of the plain-output table: the result contract, the towed fields, the reason of a
 # failed run and a note (each shown only when there is one). The spec is left out: --json prints it.

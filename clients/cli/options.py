@@ -18,7 +18,7 @@ from flexswim.fmu.model.schema import Body, Drag, Fluid, HeavePitchGait, Numeric
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from .parser import UsageError
+from .errors import UsageError
 
 # Option -> (section, field). Sections and fields are the schema's; the option is the field name
 # with dashes. Fields shared by both gaits (frequency) map to the same option.

@@ -14,7 +14,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .parser import UsageError
+from .errors import UsageError
 
 
 def _probe(folder: Path) -> str | None:

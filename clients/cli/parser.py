@@ -14,14 +14,12 @@ from typing import NoReturn
 
 from flexswim.fmu.studies.cluster import CLUSTER_KINDS
 
+from .errors import UsageError
+
 # The service a client talks to by default (as flexswim.clients.client.DEFAULT_URL, not imported
 # from there: that module needs httpx, an optional dependency).
 DEFAULT_URL = "http://127.0.0.1:8000"
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported in one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,7 +73,7 @@ def _version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand: simulate, sweep, fit, serve, submit, jobs, fmu build."""
-    # Imported here, not at the top: these modules import UsageError from this one.
+    # Imported here, not at the top: building the parser should not import what the commands need.
     from . import local, remote
     from .options import add_spec_options
 

@@ -13,9 +13,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .errors import UsageError
 from .local import ProgressBar, dump_json, load_sweep_file, print_table
 from .options import spec_from_args, spec_given
-from .parser import UsageError
 
 if TYPE_CHECKING:  # httpx (under the client) is an optional dependency: imported when first used
     from flexswim.clients.client import Client, Job

@@ -1,11 +1,11 @@
-"""Dask worker plugins of the embedded cluster (imported only where Dask is: the sweep runner's
-:func:`.sweep.dask_client`)."""
+"""Dask worker plugins of the embedded cluster. This module imports Dask: only the sweep runner's
+:func:`.sweep.dask_client` imports it, once it starts a cluster."""
 
 from __future__ import annotations
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from .sweep import lower_priority
+from .priority import lower_priority
 
 
 class LowPriority(WorkerPlugin):

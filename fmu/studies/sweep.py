@@ -79,19 +79,6 @@ def assemble_cases(cases: Iterable[tuple[str | None, Spec]], results: Iterable[d
     return out
 
 
-# Embedded workers run at this niceness (os.nice increment), below the process that started them:
-# the service's API and a user's shell stay responsive while every core computes cases.
-WORKER_NICENESS = 10
-
-
-def lower_priority(niceness: int = WORKER_NICENESS) -> None:
-    """Raise the calling process's niceness by ``niceness`` (no-op where the OS has no os.nice)."""
-    try:
-        os.nice(niceness)
-    except (AttributeError, OSError):  # Windows; a niceness already at its maximum
-        pass
-
-
 def dask_client(
     scheduler: str | None,
     workers: int | None,

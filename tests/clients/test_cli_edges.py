@@ -74,8 +74,8 @@ def test_the_plot_path_must_not_be_a_folder_and_two_outputs_must_differ(no_run, 
     folder.mkdir()
     assert_usage_error(*cli("simulate", "--plot", str(folder)), "is a folder")
     # Two valid names for one file: the second output would overwrite the first.
+    from flexswim.clients.cli.errors import UsageError
     from flexswim.clients.cli.outputs import check_distinct
-    from flexswim.clients.cli.parser import UsageError
 
     with pytest.raises(UsageError, match="the same file as --plot"):
         check_distinct({"--plot": tmp_path / "x", "--timeseries": tmp_path / "." / "x"})

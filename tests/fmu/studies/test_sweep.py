@@ -246,7 +246,8 @@ def test_vortex_drag_cases_are_distinct_and_span_the_paper_sw_range():
 def test_embedded_workers_compute_below_the_callers_priority():
     # The service's API (and a user's shell) must stay responsive while every core computes: the
     # embedded cluster's workers raise their niceness by WORKER_NICENESS; the caller keeps its own.
-    from flexswim.fmu.studies.sweep import WORKER_NICENESS, dask_client
+    from flexswim.fmu.studies.priority import WORKER_NICENESS
+    from flexswim.fmu.studies.sweep import dask_client
 
     own = os.nice(0)
     client, cluster = dask_client(None, 1)
