@@ -18,9 +18,17 @@ install: $(STAMP)
 test: $(STAMP)
 	$(BIN)/pytest -n logical --dist loadfile --durations=20  # the slowest tests, to keep the suite fast
 
+# ruff (lint and format), the architecture's import contracts (pyproject: tool.importlinter) and mypy on
+# the model core and the service; mypy finds the import root through a link farm (package-dir maps the
+# folders flexswim.fmu, .service and .clients to fmu/, service/ and clients/).
+TYPECHECK := build/typecheck
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
+	mkdir -p $(TYPECHECK)/flexswim
+	for d in fmu service clients; do ln -sfn ../../../$$d $(TYPECHECK)/flexswim/$$d; done
+	MYPYPATH=$(TYPECHECK) $(BIN)/mypy -p flexswim.fmu.model
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py --out docs/BENCHMARKS.md

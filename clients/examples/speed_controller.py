@@ -14,6 +14,7 @@ import argparse
 import shutil
 import tempfile
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,15 +26,22 @@ DEMO_PARAMETERS = {"mass": 5.0, "panels": 10, "steps_per_period": 20}
 DEMO_INPUTS = {"amplitude": 0.2, "frequency": 1.0, "cp": 0.05}
 
 
+@dataclass(frozen=True)
+class PI:
+    """The controller: gains kp [Hz s/m] and ki [Hz/m] on the speed error, frequency limits [Hz]."""
+
+    kp: float = 0.5
+    ki: float = 1.0
+    f_min: float = 0.2
+    f_max: float = 5.0
+
+
 def run(
     fmu_path: str | Path,
     target: float = 0.8,
     stop_time: float = 20.0,
     step: float = 0.25,
-    kp: float = 0.5,
-    ki: float = 1.0,
-    f_min: float = 0.2,
-    f_max: float = 5.0,
+    controller: PI = PI(),  # noqa: B008 - a frozen dataclass: the default is never mutated
     parameters: dict | None = None,
 ) -> dict[str, np.ndarray]:
     """Run the controlled swimmer; returns arrays t [s], U, mean_U [m/s] and frequency [Hz].
@@ -41,6 +49,7 @@ def run(
     step: communication step [s]; the speed is averaged over the initial beat period 1 / f0,
     which must be a whole number of steps.
     """
+    kp, ki, f_min, f_max = controller.kp, controller.ki, controller.f_min, controller.f_max
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipped = extract(str(fmu_path))

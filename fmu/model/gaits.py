@@ -120,7 +120,7 @@ class TravellingWave:
         return B * math.hypot(1.0 / self.length, (1.0 + self.epsilon) * k)
 
     @cached_property
-    def _grid(self) -> tuple[np.ndarray, ...]:
+    def _grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
         """Quadrature of the spine integrals: Gauss points per node interval (L/2 made a break
         point), their weights, and the index of each node and of s = L/2 in the break points."""
         L, N = self.length, self.panels
@@ -132,23 +132,11 @@ class TravellingWave:
         return sq, w, np.searchsorted(breaks, nodes), int(np.searchsorted(breaks, 0.5 * L)), nodes
 
     def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        from .spine import wave_shape  # numba, loaded with the first shape
+        from .spine import Quadrature, Wave, wave_shape  # numba, loaded with the first shape
 
         sq, w, i_nodes, i_mid, s = self._grid
-        return wave_shape(
-            sq,
-            w,
-            s,
-            i_nodes,
-            i_mid,
-            self.amplitude,
-            self.wavelength,
-            self.epsilon,
-            self.length,
-            theta,
-            omega,
-            self.com == "centroid",
-        )
+        wave = Wave(self.amplitude, self.wavelength, self.epsilon, self.length, self.com == "centroid")
+        return wave_shape(Quadrature(sq, w, s, i_nodes, i_mid), wave, theta, omega)
 
 
 @dataclass(frozen=True)

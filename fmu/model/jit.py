@@ -29,13 +29,24 @@ processes; nogil lets a kernel run beside other threads.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
+from numba import njit
 
 INV_2PI = 1.0 / (2.0 * np.pi)
 FASTMATH = os.environ.get("FLEXSWIM_FASTMATH", "1") != "0"
 # LLVM fast-math flags that change no result between a loop's vector and scalar versions: assume no
 # NaN or inf operands, ignore the sign of zero, fuse a multiply and an add (the same fusion in both).
 STRICT_FLAGS = frozenset({"nnan", "ninf", "nsz", "contract"})
-_FLAGS = set(STRICT_FLAGS) if FASTMATH else False
-JIT = dict(cache=FASTMATH, fastmath=_FLAGS, error_model="numpy", nogil=True)
+_FLAGS: set[str] | bool = set(STRICT_FLAGS) if FASTMATH else False
+
+F = TypeVar("F", bound=Callable)
+
+
+def kernel(function: F) -> F:
+    """Compile ``function`` as one of the model's numba kernels (the options of the module docstring)."""
+    # A numba Dispatcher is called as the function it compiles: typed as that function.
+    compiled = njit(cache=FASTMATH, fastmath=_FLAGS, error_model="numpy", nogil=True)(function)
+    return compiled  # type: ignore[return-value]

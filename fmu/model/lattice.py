@@ -27,9 +27,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
-from .jit import JIT
+from .jit import kernel
 from .vortex import influence, segment_velocity
 
 _DIGAMMA_HALF = -0.5772156649015329 - 2.0 * math.log(2.0)
@@ -94,6 +93,31 @@ class Motion(NamedTuple):
     guess_v: float
 
 
+class Frame(NamedTuple):
+    """Per panel (N): length ell (m), unit tangent (tx, ty) and normal (nx, ny) = z x t, collocation
+    point (cx, cy) and the shape's velocity there (su, sv), m/s."""
+
+    ell: np.ndarray
+    tx: np.ndarray
+    ty: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+    su: np.ndarray
+    sv: np.ndarray
+
+
+class Influence(NamedTuple):
+    """Velocity per unit circulation at the collocation points: of the node vortices (ku, kv: N x N)
+    and of the shed element (kun, kvn: N)."""
+
+    ku: np.ndarray
+    kv: np.ndarray
+    kun: np.ndarray
+    kvn: np.ndarray
+
+
 class PanelSolution(NamedTuple):
     """gamma: node vortices (N + 1, m^2/s; the tail's 0); gamma_new: the shed element's; velocity:
     (U, V) when free (else zeros); mu: panel doublets (N); slip: (v_mean - v_sheet) . t at the
@@ -109,34 +133,27 @@ class PanelSolution(NamedTuple):
     force: np.ndarray
 
 
-@njit(**JIT)
+@kernel
 def panel_solve(spine, shed, onset, motion):  # pragma: no cover - jitted
     """One flow solve (module docstring; the physics: panel.VortexFlow.solve): a PanelSolution."""
     N = spine.x.shape[0] - 1
-    ell, tx, ty, cx, cy, su, sv = _panel_frame(spine, motion.guess_u, motion.guess_v)
-    nx = -ty
-    ny = tx
-    ku, kv = influence(cx, cy, spine.x[:N], spine.y[:N], 0.0)
-    if shed.length > 1e-9 * ell[N - 1]:
-        kun, kvn = segment_velocity(cx, cy, shed.xa, shed.ya, tx[N - 1], ty[N - 1], shed.length)
-    else:
-        k1, k2 = influence(cx, cy, np.array([shed.x]), np.array([shed.y]), 0.0)
-        kun = k1[:, 0].copy()
-        kvn = k2[:, 0].copy()
+    frame = _panel_frame(spine, motion.guess_u, motion.guess_v)
+    infl = _influence(frame, spine, shed)
     m = N + 3 if motion.free else N + 1
     A = np.zeros((m, m))
     rhs = np.zeros(m)
-    _flow_rows(A, rhs, ku, kv, kun, kvn, nx, ny, su, sv, onset)
+    _flow_rows(A, rhs, frame, infl, onset)
     if motion.free:
-        _motion_rows(A, rhs, ell, nx, ny, onset, motion)
+        _motion_rows(A, rhs, frame, onset, motion)
     z = np.linalg.solve(A, rhs)
-    return _solution(z, ku, kv, kun, kvn, ell, tx, ty, nx, ny, su, sv, onset, motion.free)
+    return _solution(z, frame, infl, onset, motion.free)
 
 
-@njit(**JIT)
+@kernel
 def _panel_frame(spine, gu, gv):  # pragma: no cover - jitted
-    """Per panel: length, unit tangent, collocation point (the midpoint) and the shape's velocity
-    there (the node velocities' mean less the velocity iterate (gu, gv), zero when towed)."""
+    """The Frame of the spine: per panel its length, unit tangent and normal, collocation point (the
+    midpoint) and the shape's velocity there (the node velocities' mean less the velocity iterate
+    (gu, gv), zero when towed)."""
     bx, by, bu, bv = spine.x, spine.y, spine.u, spine.v
     N = bx.shape[0] - 1
     ell = np.empty(N)
@@ -156,13 +173,32 @@ def _panel_frame(spine, gu, gv):  # pragma: no cover - jitted
         cy[j] = 0.5 * (by[j + 1] + by[j])
         su[j] = 0.5 * (bu[j + 1] + bu[j]) - gu
         sv[j] = 0.5 * (bv[j + 1] + bv[j]) - gv
-    return ell, tx, ty, cx, cy, su, sv
+    return Frame(ell, tx, ty, -ty, tx, cx, cy, su, sv)
 
 
-@njit(**JIT)
-def _flow_rows(A, rhs, ku, kv, kun, kvn, nx, ny, su, sv, onset):  # pragma: no cover - jitted
+@kernel
+def _influence(frame, spine, shed):  # pragma: no cover - jitted
+    """The Influence of the node vortices and of the shed element (a segment, or a point vortex
+    when its length vanishes) at the collocation points (exact kernel)."""
+    N = frame.ell.shape[0]
+    ku, kv = influence(frame.cx, frame.cy, spine.x[:N], spine.y[:N], 0.0)
+    if shed.length > 1e-9 * frame.ell[N - 1]:
+        kun, kvn = segment_velocity(
+            frame.cx, frame.cy, shed.xa, shed.ya, frame.tx[N - 1], frame.ty[N - 1], shed.length
+        )
+    else:
+        k1, k2 = influence(frame.cx, frame.cy, np.array([shed.x]), np.array([shed.y]), 0.0)
+        kun = k1[:, 0].copy()
+        kvn = k2[:, 0].copy()
+    return Influence(ku, kv, kun, kvn)
+
+
+@kernel
+def _flow_rows(A, rhs, frame, infl, onset):  # pragma: no cover - jitted
     """No penetration at the collocation points (rows 0..N-1) and Kelvin (row N)."""
-    N = nx.shape[0]
+    N = frame.nx.shape[0]
+    nx, ny, su, sv = frame.nx, frame.ny, frame.su, frame.sv
+    ku, kv, kun, kvn = infl.ku, infl.kv, infl.kun, infl.kvn
     uw, vw = onset.u, onset.v
     for i in range(N):
         for j in range(N):
@@ -174,13 +210,14 @@ def _flow_rows(A, rhs, ku, kv, kun, kvn, nx, ny, su, sv, onset):  # pragma: no c
     rhs[N] = -onset.wake_circulation
 
 
-@njit(**JIT)
-def _motion_rows(A, rhs, ell, nx, ny, onset, motion):  # pragma: no cover - jitted
+@kernel
+def _motion_rows(A, rhs, frame, onset, motion):  # pragma: no cover - jitted
     """Newton's law along x and y (rows N + 1, N + 2) and the (U, V) columns of no penetration.
 
     The pressure force is linear in Gamma with the slip lagged: load_j = rho (ell_j (w_now mu_j +
     hist_j) - slip_j G_j), mu_j = -sum_(k<=j) Gamma_k, G = node shares (head node: all on panel 0).
     """
+    ell, nx, ny = frame.ell, frame.nx, frame.ny
     N = nx.shape[0]
     m = N + 3
     rho, w_now, slip_in = onset.density, onset.w_now, motion.slip
@@ -219,9 +256,11 @@ def _motion_rows(A, rhs, ell, nx, ny, onset, motion):  # pragma: no cover - jitt
     rhs[N + 1] += motion.drag_force - motion.drag_slope * motion.guess_u
 
 
-@njit(**JIT)
-def _solution(z, ku, kv, kun, kvn, ell, tx, ty, nx, ny, su, sv, onset, free):  # pragma: no cover
+@kernel
+def _solution(z, frame, infl, onset, free):  # pragma: no cover - jitted
     """The PanelSolution of the system's solution z: circulations, doublets, slip and loads."""
+    ell, tx, ty, nx, ny, su, sv = frame.ell, frame.tx, frame.ty, frame.nx, frame.ny, frame.su, frame.sv
+    ku, kv, kun, kvn = infl.ku, infl.kv, infl.kun, infl.kvn
     N = nx.shape[0]
     rho, w_now, mu_hist, uw, vw = onset.density, onset.w_now, onset.mu_history, onset.u, onset.v
     gamma = np.zeros(N + 1)
@@ -258,7 +297,7 @@ def _solution(z, ku, kv, kun, kvn, ell, tx, ty, nx, ny, su, sv, onset, free):  #
     return PanelSolution(gamma, gamma_new, vel, mu, slip, load, fp)
 
 
-@njit(**JIT)
+@kernel
 def shed_segment(ell, h):  # pragma: no cover - jitted
     """Where the sheet shed during the last step starts: its distance past the last collocation point.
 
@@ -292,7 +331,7 @@ def shed_segment(ell, h):  # pragma: no cover - jitted
     return math.exp(lb) * h
 
 
-@njit(**JIT)
+@kernel
 def _digamma_trigamma(x):  # pragma: no cover - jitted
     """digamma(x) and trigamma(x) for x > 0: recurrence up to x >= 12, then the asymptotic series."""
     psi = 0.0

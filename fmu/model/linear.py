@@ -96,6 +96,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -251,7 +252,7 @@ def _solve(
     """Modes of H = H_rel + h (h from Newton when ``mass`` is given, else h = 0), per speed."""
     b = 0.5 * length
     k = omega * b / speed
-    ck = theodorsen(k)
+    ck = np.asarray(theodorsen(k))
     k0, k1 = kv(0, 1j * k), kv(1, 1j * k)
     w = _upwash(c_rel, speed, omega, b, tab)
     p0, p = _pressure_modes(w, k, ck)
@@ -309,9 +310,7 @@ def plate_forces(
         raise ValueError(f"speed = {speed!r} m/s; linear theory needs 0 < speed < inf")
     if not (omega > 0.0 and math.isfinite(omega)):
         raise ValueError(f"omega = {omega!r} rad/s; allowed range is 0 < omega < inf")
-    c = np.asarray(shape, dtype=complex) if not callable(shape) else None
-    if c is None:
-        c = chebyshev_coefficients(shape, length, modes)
+    c = chebyshev_coefficients(shape, length, modes) if callable(shape) else np.asarray(shape, dtype=complex)
     tab = _tables(c.size - 1)
     U = np.array([float(speed)])
     sol = _solve(c, U, omega, length, density, None, tab)
@@ -418,7 +417,7 @@ def swimmer_forces(spec: Spec | dict, speed: float, modes: int = MODES) -> tuple
     return forces, complex(sol.c[0, 0] - c_rel[0])
 
 
-def _thrust_function(spec: Spec, modes: int = MODES) -> Callable[[np.ndarray], np.ndarray]:
+def _thrust_function(spec: Spec, modes: int = MODES) -> Callable[[np.ndarray | float], np.ndarray]:
     """U (array, m/s) -> mean thrust T (N/m) along the swimming direction, per the spec's force."""
     c_rel = gait_coefficients(spec, modes)
     tab = _tables(modes)
@@ -427,8 +426,8 @@ def _thrust_function(spec: Spec, modes: int = MODES) -> Callable[[np.ndarray], n
     L, rho = spec.body.length, spec.fluid.density
     suction = spec.numerics.leading_edge_suction
 
-    def thrust(U: np.ndarray) -> np.ndarray:
-        U = np.atleast_1d(np.asarray(U, dtype=float))
+    def thrust(speeds: np.ndarray | float) -> np.ndarray:
+        U = np.atleast_1d(np.asarray(speeds, dtype=float))
         f = _forces(_solve(c_rel, U, omega, L, rho, mass, tab), U, omega, L, rho, tab)
         return f[2] + f[3] if suction else f[2]
 
@@ -511,21 +510,32 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
     spec = _spec(spec)
     f = spec.gait.frequency
     omega = 2.0 * math.pi * f
-    frame = dict(frequency=f, amplitude=tail_amplitude(spec), periods=0, residual=0.0, method="linear")
+    A = tail_amplitude(spec)
+
+    def build(converged: bool, **fields: Any) -> CaseResult:
+        return CaseResult.build(
+            spec,
+            frequency=f,
+            amplitude=A,
+            periods=0,
+            residual=0.0,
+            converged=converged,
+            method="linear",
+            **fields,
+        )
+
+    U: float | None
     if spec.motion.type == "towed":
         U = spec.motion.speed
         if U <= 0.0:
-            return CaseResult.build(
-                spec, converged=False, failure="towed speed 0: linear theory needs U > 0", **frame
-            )
+            return build(False, failure="towed speed 0: linear theory needs U > 0")
     else:
         U, failure = _free_speed(spec, modes)
         if U is None:
-            return CaseResult.build(spec, converged=False, failure=failure, **frame)
+            return build(False, failure=failure)
     forces, h = swimmer_forces(spec, U, modes)
-    return CaseResult.build(
-        spec,
-        converged=True,
+    return build(
+        True,
         U=U,
         thrust=forces.thrust if spec.numerics.leading_edge_suction else forces.thrust_pressure,
         drag=float(_drag(spec, U)),
@@ -537,7 +547,6 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
         wake_energy_flux=forces.wake_energy_flux,
         lateral_force_amplitude=abs(forces.lateral_force),
         V_amplitude=omega * abs(h),
-        **frame,
     )
 
 

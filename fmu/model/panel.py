@@ -61,7 +61,7 @@ import numpy as np
 
 from .lattice import Motion, Onset, Shed, Spine, panel_solve, shed_segment
 from .vortex import add_induced_velocity, bound_vortex_force, influence, segment_velocity
-from .wake import Wake, adams_bashforth
+from .wake import Convected, Steps, Wake, adams_bashforth
 
 _ZERO2 = np.zeros(2)
 # Time derivatives of the doublets, the impulse and the body motion: backward differences through
@@ -294,7 +294,7 @@ class VortexFlow:
         A[N, : N + 1] = 1.0
         rhs[:N] = cu * nx + cv * ny
         velocity = None
-        if free:
+        if mass is not None:
             # The body velocities given include the reference velocity before the start; the
             # unknown jump (dU, dV) adds to them.
             A[:N, N + 1] = -nx
@@ -309,7 +309,7 @@ class VortexFlow:
         z = np.linalg.solve(A, rhs)
         gamma = z[: N + 1].copy()
         gamma[N] = -gamma[:N].sum()  # Kelvin to round-off
-        if free:
+        if mass is not None:
             velocity = z[N + 1 : N + 3].copy()
             body = BodyState(body.x, body.y, body.u + velocity[0], body.v + velocity[1])
         mu = -np.cumsum(gamma[:N])
@@ -347,7 +347,7 @@ class VortexFlow:
             return
         u, v = self._velocities_at_free_wake()
         lo, hi = f.start, f.stop
-        adams_bashforth(
+        vortices = Convected(
             w.x[lo:hi],
             w.y[lo:hi],
             u,
@@ -357,15 +357,12 @@ class VortexFlow:
             w.u_prev2[lo:hi],
             w.v_prev2[lo:hi],
             w.age[lo:hi],
-            dt,
-            self._last_dt or 0.0,
-            self._last_dt2 or 0.0,
-            WAKE_ORDER,
         )
+        adams_bashforth(vortices, Steps(dt, self._last_dt or 0.0, self._last_dt2 or 0.0, WAKE_ORDER))
 
     def _velocities_at_free_wake(self) -> tuple[np.ndarray, np.ndarray]:
         w, a, f = self.wake, self.wake.active, self.wake.free
-        body, gamma = self.body, self.history[-1].gamma
+        body, gamma = self.committed_body, self.history[-1].gamma
         px, py = w.x[f], w.y[f]
         u = np.zeros(px.shape[0])
         v = np.zeros(px.shape[0])
@@ -401,9 +398,9 @@ class VortexFlow:
         onset = Onset(
             wake_u[:N], wake_v[:N], self.wake.total_circulation(), w_now, weights[:-1] @ mu_stack, self.rho
         )
-        motion = self._motion(dynamics, past[-1].slip)
+        motion = self._motion(dynamics, past[-1].slip if past[-1].slip is not None else np.zeros(N))
         sol = panel_solve(Spine(body.x, body.y, body.u, body.v), place.element, onset, motion)
-        moved = (sol.velocity[0] - motion.guess_u, sol.velocity[1] - motion.guess_v)
+        moved = (sol.velocity[0] - motion.guess_u, sol.velocity[1] - motion.guess_v)  # 0 when towed
         suction = self._suction(body, place, wake_u[N:], wake_v[N:], sol.gamma, sol.gamma_new, moved)
         impulse, force_impulse = self._impulse_force(
             body, place, sol.gamma, sol.gamma_new, weights, imp_stack
@@ -444,7 +441,7 @@ class VortexFlow:
         n_att = len(self.wake.attached_xi)
         if self.shedding == "point":
             # On the trailing edge's path of the step, POINT_SHED_FRACTION of the way back.
-            xo, yo = self.body.x[-1], self.body.y[-1]
+            xo, yo = self.committed_body.x[-1], self.committed_body.y[-1]
             x_new = x[-1] + POINT_SHED_FRACTION * (xo - x[-1])
             y_new = y[-1] + POINT_SHED_FRACTION * (yo - y[-1])
             element = Shed(cxt, cyt, 0.0, x_new, y_new)
@@ -559,6 +556,13 @@ class VortexFlow:
 
     _last_dt: float | None = None
     _last_dt2: float | None = None
+
+    @property
+    def committed_body(self) -> BodyState:
+        """The body state of the last committed solution (RuntimeError before :meth:`start`)."""
+        if self.body is None:
+            raise RuntimeError("the flow has not started: no committed body state")
+        return self.body
 
     def total_circulation(self) -> float:
         """Bound plus all wake circulation at the last committed time (zero by Kelvin)."""

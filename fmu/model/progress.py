@@ -35,7 +35,7 @@ def wake_periods(spec: Spec) -> float | None:
     (they stay about where they were shed while the body moves on at U); None where U is unknown
     or zero (a tethered swimmer's wake never gets there)."""
     if spec.motion.type == "towed":
-        U = spec.motion.speed
+        U: float | None = spec.motion.speed
     else:
         from .linear import linear_result
 

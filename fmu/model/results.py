@@ -57,7 +57,7 @@ class CaseResult(BaseModel):
     _simulation: Any = PrivateAttr(default=None)
 
     @classmethod
-    def build(
+    def build(  # noqa: PLR0913 - keyword-only: the fields of a result, each named
         cls,
         spec: Spec,
         *,

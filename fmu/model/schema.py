@@ -368,12 +368,13 @@ def field_info(loc: tuple) -> object | None:
         if not isinstance(part, str):
             return None
         if is_union_tag(loc, i):
-            model = {
+            variants: dict[str, type[BaseModel]] = {
                 "wave": WaveGait,
                 "heave_pitch": HeavePitchGait,
                 "free": FreeMotion,
                 "towed": TowedMotion,
-            }[part]
+            }
+            model = variants[part]
             continue
         if model is None:
             return None

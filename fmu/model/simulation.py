@@ -89,7 +89,7 @@ class Simulation:
         # Inertia of the reference point along x and y (kg/m): both the body's mass, except that
         # the steady-state runner may lower the axial one for a fast start.
         self.mass = np.array([spec.body.mass, spec.body.mass])
-        u0 = spec.motion.speed if self.towed else (initial_speed or 0.0)
+        u0 = spec.motion.speed if spec.motion.type == "towed" else (initial_speed or 0.0)
         self.t = 0.0
         self.theta = 0.0
         self.position = np.zeros(2)
@@ -257,6 +257,7 @@ class Simulation:
             slip = sol.slip
             if self.spec.numerics.leading_edge_suction:
                 extra = sol.suction
+            assert sol.velocity is not None  # a solve with dynamics solves for the velocity
             if iterate.update(sol.velocity):
                 return position, iterate.value, self.body_state(theta, position, iterate.value, t), sol
             if iterate.diverged:
@@ -320,7 +321,7 @@ class Simulation:
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
             return 0.0
-        body = self.flow.body
+        body = self.flow.committed_body
         tx, ty = np.diff(body.x), np.diff(body.y)
         ell = np.hypot(tx, ty)
         nx, ny = -ty / ell, tx / ell  # the panels' normals, as in the kernels

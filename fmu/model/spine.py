@@ -5,21 +5,52 @@ Used by :class:`.gaits.TravellingWave`, which loads this module with its first s
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
-from numba import njit
 
-from .jit import JIT
+from .jit import kernel
 
 
-@njit(**JIT)
-def wave_shape(s_q, w_q, s_nodes, i_nodes, i_mid, amp, lam, eps, length, theta, omega, centroid):
+class Quadrature(NamedTuple):
+    """The spine's integrals: Gauss points s_q and weights w_q per break interval (rows), the nodes'
+    arc lengths s_nodes (m), and the indices of the nodes (i_nodes) and of s = L/2 (i_mid) among the
+    break points."""
+
+    s_q: np.ndarray
+    w_q: np.ndarray
+    s_nodes: np.ndarray
+    i_nodes: np.ndarray
+    i_mid: int
+
+
+class Wave(NamedTuple):
+    """The travelling wave: amplitude A and wavelength lambda (m), head offset eps, body length L (m),
+    and whether the shape is relative to the centroid (else to the spine point s = L/2)."""
+
+    amplitude: float
+    wavelength: float
+    epsilon: float
+    length: float
+    centroid: bool
+
+
+@kernel
+def wave_shape(quad, wave, theta, omega):
     """Spine of the travelling wave relative to its reference point: x, y, u, v at the nodes.
 
     y = B (s/L + eps) sin(k s - theta), B = A / (2 (1 + eps)), k = 2 pi / lambda;
-    x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds'; dx/dtheta = int_0^s y' y'_theta / sqrt(1 - y'^2).
-    s_q, w_q: Gauss points and weights per break interval (rows); i_nodes / i_mid: indices of the
-    nodes and of s = L/2 among the break points. Velocities are omega * d/dtheta.
+    x(s) - x(0) = -int_0^s sqrt(1 - y'^2) ds'; dx/dtheta = int_0^s y' y'_theta / sqrt(1 - y'^2),
+    integrated on the Quadrature ``quad``. Velocities are omega * d/dtheta (theta: the beat phase).
     """
+    s_q, w_q, s_nodes, i_nodes, i_mid = quad.s_q, quad.w_q, quad.s_nodes, quad.i_nodes, quad.i_mid
+    amp, lam, eps, length, centroid = (
+        wave.amplitude,
+        wave.wavelength,
+        wave.epsilon,
+        wave.length,
+        wave.centroid,
+    )
     B = 0.5 * amp / (1.0 + eps)
     k = 2.0 * np.pi / lam
     nb = s_q.shape[0]

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -204,13 +204,7 @@ def summarise(
     spec = sim.spec
     n = spec.numerics.steps_per_period
     f = sim.inputs.frequency
-    frame = dict(
-        frequency=f,
-        amplitude=sim.gait.with_amplitude(sim.inputs.amplitude).tail_excursion(),
-        periods=periods,
-        residual=residual,
-    )
-    fields: dict = {}
+    fields: dict[str, Any] = {}
     if periods >= 1:
         rec = sim.records()
         k = periods - 1
@@ -230,7 +224,17 @@ def summarise(
             )
         if not converged and failure is None:
             failure = _not_steady(sim, periods, residual)
-    result = CaseResult.build(spec, converged=converged, failure=failure, **frame, **fields, **(extras or {}))
+    result = CaseResult.build(
+        spec,
+        frequency=f,
+        amplitude=sim.gait.with_amplitude(sim.inputs.amplitude).tail_excursion(),
+        periods=periods,
+        residual=residual,
+        converged=converged,
+        failure=failure,
+        **fields,
+        **(extras or {}),
+    )
     result.wall_time = time.perf_counter() - t_wall
     return result
 

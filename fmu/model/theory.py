@@ -58,7 +58,7 @@ def garrick_heave_thrust_coefficient(k: float, heave_over_semichord: float) -> f
 
     C_T = pi k^2 (h0/b)^2 (F^2 + G^2), C(k) = F + i G.
     """
-    c = theodorsen(k)
+    c = complex(theodorsen(k))
     return math.pi * k * k * heave_over_semichord**2 * (c.real**2 + c.imag**2)
 
 

@@ -13,15 +13,14 @@ are compiled, and why every sum has a fixed order: :mod:`.jit`.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-from .jit import INV_2PI, JIT
+from .jit import INV_2PI, kernel
 
 TARGET_BLOCK = 256  # targets whose running sums stay in the L1 cache while the sources stream past
 MULTIPOLE_TERMS = 12
 
 
-@njit(**JIT)
+@kernel
 def add_induced_velocity(tx, ty, sx, sy, sg, delta2, out_u, out_v):  # pragma: no cover - jitted
     """out_(u,v)[i] += sum_j sg[j] K(t_i - s_j; delta): velocity at targets t from vortices s.
 
@@ -58,7 +57,7 @@ def add_induced_velocity(tx, ty, sx, sy, sg, delta2, out_u, out_v):  # pragma: n
             ov[i] += bv[i] * INV_2PI
 
 
-@njit(**JIT)
+@kernel
 def influence(tx, ty, sx, sy, delta2):  # pragma: no cover - jitted
     """Velocity per unit circulation at targets t from each source s: arrays (nt, ns) for u and v."""
     nt = tx.shape[0]
@@ -75,7 +74,7 @@ def influence(tx, ty, sx, sy, delta2):  # pragma: no cover - jitted
     return ku, kv
 
 
-@njit(**JIT)
+@kernel
 def multipole_coefficients(x, y, g, xc, yc):  # pragma: no cover - jitted
     """a_m = sum_k Gamma_k (z_k - z_c)^m, m < MULTIPOLE_TERMS: a far-field summary of a cluster."""
     a = np.zeros(MULTIPOLE_TERMS, dtype=np.complex128)
@@ -88,7 +87,7 @@ def multipole_coefficients(x, y, g, xc, yc):  # pragma: no cover - jitted
     return a
 
 
-@njit(**JIT)
+@kernel
 def add_multipole_velocity(tx, ty, xc, yc, coef, out_u, out_v):  # pragma: no cover - jitted
     """out += velocity of clusters (centres xc, yc; coefficients coef[c, m]) at targets t.
 
@@ -110,7 +109,7 @@ def add_multipole_velocity(tx, ty, xc, yc, coef, out_u, out_v):  # pragma: no co
         out_v[i] -= w.imag
 
 
-@njit(**JIT)
+@kernel
 def segment_velocity(px, py, xa, ya, ex, ey, h):  # pragma: no cover - jitted
     """Velocity per unit circulation at points p of a uniform vortex segment from a along e, length h.
 
@@ -131,7 +130,7 @@ def segment_velocity(px, py, xa, ya, ex, ey, h):  # pragma: no cover - jitted
     return u, v
 
 
-@njit(**JIT)
+@kernel
 def bound_vortex_force(bx, by, bu, bv, gamma, ext_u, ext_v):  # pragma: no cover - jitted
     """In-plane Kutta-Joukowski force on the body's node vortices, per unit density (m^3/s^2).
 

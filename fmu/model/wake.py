@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
-from .jit import JIT
+from .jit import kernel
 from .vortex import MULTIPOLE_TERMS, add_induced_velocity, add_multipole_velocity, multipole_coefficients
 
 CLUSTER_SIZE = 64
@@ -53,8 +53,17 @@ class Wake:
 
     @classmethod
     def empty(cls, capacity: int = 1024) -> Wake:
-        z = [np.zeros(capacity) for _ in range(7)]
-        return cls(*z, np.zeros(capacity, dtype=np.int64))
+        z = np.zeros
+        return cls(
+            z(capacity),
+            z(capacity),
+            z(capacity),
+            z(capacity),
+            z(capacity),
+            z(capacity),
+            z(capacity),
+            age=z(capacity, dtype=np.int64),
+        )
 
     def grow(self) -> None:
         cap = 2 * self.x.shape[0]
@@ -154,14 +163,40 @@ class Wake:
             add_multipole_velocity(px, py, self.cluster_x, self.cluster_y, self.cluster_coef, u, v)
 
 
-@njit(**JIT)
-def adams_bashforth(x, y, u, v, u1, v1, u2, v2, age, dt, h1, h2, max_order):  # pragma: no cover
+class Convected(NamedTuple):
+    """Vortices being convected: positions x, y (m), their velocities now u, v and at the two
+    previous steps (u1, v1), (u2, v2) (m/s), and how many steps each has taken (age)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    u1: np.ndarray
+    v1: np.ndarray
+    u2: np.ndarray
+    v2: np.ndarray
+    age: np.ndarray
+
+
+class Steps(NamedTuple):
+    """The step to take (dt) and the two before it (h1, h2; 0: none), s, and the highest order."""
+
+    dt: float
+    h1: float
+    h2: float
+    max_order: int
+
+
+@kernel
+def adams_bashforth(vortices, steps):  # pragma: no cover - jitted
     """Advance positions by dt with Adams-Bashforth, in place; shift the velocity history.
 
     Per vortex, the order is 1 + (number of past velocities it has), capped at max_order; the
     third-order formula needs three equal steps (h1 = h2 = dt), AB2 takes the step ratio dt / h1.
     h1 = 0 means no previous step at all.
     """
+    x, y, u, v, u1, v1, u2, v2, age = vortices
+    dt, h1, h2, max_order = steps
     uniform = h1 > 0.0 and h2 > 0.0 and abs(h1 - dt) <= 1e-12 * dt and abs(h2 - dt) <= 1e-12 * dt
     r = dt / h1 if h1 > 0.0 else 0.0
     for i in range(x.shape[0]):

@@ -1,0 +1,102 @@
+"""The shape of the code that CI keeps: small functions in the model core, no import cycle, no gait type
+checks in the core. (The import contracts themselves are lint-imports', run by `make lint`.)
+
+Each check reads the source (ast) or the import graph (grimp, the library import-linter is built on:
+every import statement counts, those inside functions too) and names what it finds.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MAX_FUNCTION_LINES = 80  # fmu/model
+
+
+def _functions(folder: Path):
+    for path in sorted(folder.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                yield path.relative_to(ROOT), node
+
+
+def test_no_function_of_the_model_core_is_over_80_lines():
+    long = [
+        f"{path}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)"
+        for path, node in _functions(ROOT / "fmu" / "model")
+        if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
+    ]
+    assert not long, long
+
+
+def test_the_model_core_checks_no_gait_type():
+    """What the simulation needs from a gait is the gaits.Gait protocol, never a concrete class."""
+    hits = [
+        f"{path.relative_to(ROOT)}:{i}"
+        for path in sorted((ROOT / "fmu" / "model").rglob("*.py"))
+        for i, line in enumerate(path.read_text().splitlines(), 1)
+        if re.search(r"isinstance\(.*(TravellingWave|RigidPlate)", line)
+    ]
+    assert not hits, hits
+
+
+def _cycles(graph) -> list[list[str]]:
+    """The import graph's strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.find_modules_directly_imported_by(v):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10_000))
+    for module in sorted(graph.modules):
+        if module not in index:
+            visit(module)
+    return found
+
+
+def test_no_import_cycle():
+    grimp = pytest.importorskip("grimp")
+    graph = grimp.build_graph("flexswim.fmu", "flexswim.service", "flexswim.clients")
+    assert len(graph.modules) > 50  # the whole import root was read
+    assert not _cycles(graph)
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    """The check above can fail: a graph with a -> b -> c -> a and d -> a has the cycle {a, b, c}."""
+    edges = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+
+    class Graph:
+        modules = set(edges)
+
+        @staticmethod
+        def find_modules_directly_imported_by(m):
+            return edges[m]
+
+    assert _cycles(Graph) == [["a", "b", "c"]]
