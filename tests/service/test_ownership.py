@@ -159,7 +159,7 @@ def test_a_job_submitted_through_one_server_runs_once_while_the_other_takes_over
         job = new_job(a.store)
         a.submit(job)
         (fut,) = a.client.submitted
-        a._progress(job["id"], 0, 0.1)
+        a.collector.progress(job["id"], 0, 0.1)
         flush(a)
         started = a.store.get(job["id"])["started_at"]
         b.recover()  # the second server's start-up, then its heartbeats
@@ -184,7 +184,7 @@ def test_a_lease_that_expires_is_taken_over_and_the_old_holder_writes_nothing(tm
         b.recover()
         job = new_job(a.store)
         a.submit(job)
-        a._progress(job["id"], 0, 0.3)
+        a.collector.progress(job["id"], 0, 0.3)
         flush(a)
         (old,) = a.client.submitted
         expire_leases(db, job["id"])  # server A stalled past its lease (no heartbeat)
@@ -194,7 +194,7 @@ def test_a_lease_that_expires_is_taken_over_and_the_old_holder_writes_nothing(tm
         assert taken["lease_owner"] == b.server_id and taken["attempts"] == 2
         assert taken["status"] == "queued" and taken["progress"] == 0  # run again from the start
         a.heartbeat_once()  # A wakes up: it holds the job no more and lets go of it
-        assert old.cancelled() and job["id"] not in a._jobs
+        assert old.cancelled() and job["id"] not in a.state.jobs
         assert a.cancel_events == []  # a taken-over job's shared cancel event is left alone
         old.finish({"converged": True, "St": 1.0})  # a late result of A's run: not written
         flush(a)

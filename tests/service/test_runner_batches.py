@@ -20,7 +20,7 @@ def test_results_that_finish_together_are_gathered_at_once_and_written_in_full(t
         futures = runner.client.submitted
         assert len(futures) == 5
         busy = threading.Event()
-        runner._writer.submit(busy.wait)  # the writer is busy while every case finishes
+        runner.writer.submit(busy.wait)  # the writer is busy while every case finishes
         results = [real_result(fut.spec_json) for fut in futures]
         for fut, res in zip(futures, results, strict=True):
             fut.finish(res)
@@ -61,16 +61,16 @@ def test_a_result_that_cannot_be_written_leaves_the_others_of_its_batch_written(
         for job in jobs:
             runner.submit(job)
         futures = runner.client.submitted
-        write = runner._write_finished
+        write = runner.collector.write_finished
 
         def broken_for_the_first(job_id, state):  # an unexpected error while writing one job
             if job_id == jobs[0]["id"]:
                 raise RuntimeError("a bug")
             write(job_id, state)
 
-        monkeypatch.setattr(runner, "_write_finished", broken_for_the_first)
+        monkeypatch.setattr(runner.collector, "write_finished", broken_for_the_first)
         busy = threading.Event()
-        runner._writer.submit(busy.wait)
+        runner.writer.submit(busy.wait)
         for fut in futures:
             fut.finish(real_result(fut.spec_json))
         busy.set()

@@ -80,13 +80,13 @@ def make_runner(db, **settings) -> Runner:
     runner = Runner(JobStore(db), Settings(db=db, workers=1, **settings))
     runner.client = FakeClient()
     runner.cancel_events = []
-    runner._set_cancel_event = runner.cancel_events.append
+    runner.stopper.set_cancel_event = runner.cancel_events.append
     return runner
 
 
 def flush(runner: Runner) -> None:
     """Wait until the runner's writer thread has done what was handed to it."""
-    runner._writer.submit(lambda: None).result(timeout=30)
+    runner.writer.submit(lambda: None).result(timeout=30)
 
 
 def close(*runners: Runner) -> None:

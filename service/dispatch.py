@@ -1,0 +1,117 @@
+"""Handing cases to Dask: the jobs this runner has claimed wait for the dispatcher thread, which
+submits all that have gathered (up to DISPATCH_BATCH) in one Client.map, off the request path (one
+scheduler update for many tasks). A case that cannot be handed over (the scheduler away) is marked
+lost: the watchdog hands it over again once the scheduler is back."""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from .running import RunnerState, Running
+
+log = logging.getLogger("flexswim.service")
+
+DISPATCH_BATCH = 256  # jobs handed to Dask in one Client.map at most
+
+# (job id, its Running) of a job to hand over.
+Batch = list[tuple[str, Running]]
+# Told of each future made, once it is recorded: (job id, case, future).
+OnFuture = Callable[[str, int, Any], None]
+
+
+class Dispatcher:
+    """Submits the cases of claimed jobs with ``task`` (settings.task), each with the time limit of one
+    case; ``on_future`` is told of each future (to collect its result when it is done)."""
+
+    def __init__(self, state: RunnerState, task: Callable[..., Any], time_limit: float, on_future: OnFuture):
+        self.state, self.task, self.time_limit, self.on_future = state, task, time_limit, on_future
+        self._pending: deque[tuple[str, Running]] = deque()
+        self._wake = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="flexswim-dispatch", daemon=True)
+        self._thread.start()
+
+    def wake(self) -> None:
+        """Wake the thread (to see that the runner is stopping)."""
+        self._wake.set()
+
+    def run(self, job_id: str, state: Running) -> None:
+        """Hand job ``job_id`` (in the runner's table already) to the dispatcher thread. Not started
+        (as in the runner tests): it is handed over at once."""
+        if self._thread is None:
+            self.dispatch([(job_id, state)])
+            return
+        self._pending.append((job_id, state))
+        self._wake.set()
+
+    def _loop(self) -> None:
+        """The dispatcher thread: hand the jobs queued by :meth:`run` to Dask, as many as have
+        gathered (up to DISPATCH_BATCH) at a time, until the runner stops."""
+        closing = self.state.closing
+        while not closing.is_set():
+            self._wake.wait(1.0)
+            self._wake.clear()
+            while self._pending and not closing.is_set():
+                batch: Batch = []
+                while self._pending and len(batch) < DISPATCH_BATCH:
+                    batch.append(self._pending.popleft())
+                try:
+                    self.dispatch(batch)
+                except Exception:  # noqa: BLE001 - the thread must live; the jobs are retried as lost
+                    log.exception("dispatching %d job(s)", len(batch))
+                    self.mark_lost(batch)
+
+    def mark_lost(self, batch: Batch) -> None:
+        """The cases of these jobs that have no future are lost: the watchdog submits them again."""
+        with self.state.lock:
+            for _, state in batch:
+                state.lost.update(i for i in range(len(state.cases)) if i not in state.futures)
+        self.state.lost.set()
+
+    def dispatch(self, batch: Batch) -> None:
+        """Submit every case of the jobs in ``batch`` that are still this runner's (a job cancelled
+        or let go while it waited is skipped) with one Client.map. If the scheduler cannot be
+        reached, the cases are marked lost: the watchdog submits them once it is back."""
+        jobs = self.state.jobs
+        with self.state.lock:
+            calls = [
+                (job_id, state, i)
+                for job_id, state in batch
+                if jobs.get(job_id) is state
+                for i in range(len(state.cases))
+                if i not in state.futures
+            ]
+        if not calls:
+            return
+        stamp = time.time_ns()
+        try:
+            client = self.state.client
+            if client is None:
+                raise RuntimeError("not connected to a Dask scheduler")
+            futures = client.map(
+                self.task,
+                [job_id for job_id, _, _ in calls],
+                [i for _, _, i in calls],
+                [json.dumps(state.cases[i]["spec"]) for _, state, i in calls],
+                [state.kind == "simulation" for _, state, _ in calls],
+                [self.time_limit] * len(calls),
+                key=[f"flexswim-{job_id}-{i}-{stamp}" for job_id, _, i in calls],
+                pure=False,
+            )
+        except Exception:  # noqa: BLE001 - disconnected: the watchdog submits them once connected
+            log.warning("%d job(s): the scheduler cannot be reached; submitting once it is back", len(batch))
+            self.mark_lost(batch)
+            return
+        with self.state.lock:
+            for (_, state, i), fut in zip(calls, futures, strict=True):
+                state.futures[i] = fut
+        for (job_id, _, i), fut in zip(calls, futures, strict=True):
+            self.on_future(job_id, i, fut)
