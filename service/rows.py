@@ -12,6 +12,7 @@ import sqlite3
 from collections.abc import Mapping
 from typing import Any, TypedDict, cast
 
+KINDS = ("simulation", "sweep")
 ACTIVE = ("queued", "running")
 FINISHED = ("succeeded", "failed", "cancelled")
 STATUSES = (*ACTIVE, *FINISHED)

@@ -11,7 +11,7 @@ from fastapi.responses import StreamingResponse
 
 from ..deps import JobDep, OwnerDep, StoreDep
 from ..problems import NOT_FOUND, UNAUTHORIZED
-from ..store import FINISHED
+from ..rows import FINISHED
 
 router = APIRouter(prefix="/v1/jobs")
 

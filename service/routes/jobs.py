@@ -11,9 +11,10 @@ from fastapi.responses import JSONResponse
 
 from ..body import JobBodyRoute
 from ..deps import IntakeDep, JobDep, OwnerDep, RunnerDep, StoreDep
-from ..models import MAX_LIMIT, MAX_OFFSET, JobBody, JobDocument, JobList, job_document
+from ..documents import MAX_LIMIT, MAX_OFFSET, JobDocument, JobList, job_document
+from ..models import JobBody
 from ..problems import INVALID, NOT_FOUND, UNAUTHORIZED, UNAVAILABLE, Problem, problem_doc
-from ..store import STATUSES
+from ..rows import STATUSES
 
 router = APIRouter(prefix="/v1/jobs", route_class=JobBodyRoute)
 

@@ -24,8 +24,9 @@ import pytest
 from fastapi.testclient import TestClient
 from flexswim.fmu.studies.presets import load_sweep_file
 from flexswim.service.app import create_app
+from flexswim.service.documents import MAX_OFFSET
 from flexswim.service.intake import Intake
-from flexswim.service.models import MAX_OFFSET, normalise_body
+from flexswim.service.models import normalise_body
 from flexswim.service.settings import Settings
 from flexswim.service.store import JobStore
 
