@@ -18,7 +18,6 @@ from typing import IO, Any
 
 from flexswim.fmu.model.results import RESULT_FIELDS, TOWED_FIELDS, CaseResult
 from flexswim.fmu.model.schema import one_line
-from pydantic import ValidationError
 
 from .options import read_spec_file, spec_from_args
 from .parser import UsageError
@@ -306,11 +305,10 @@ def cmd_fmu_build(args: argparse.Namespace) -> int:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     """flexswim serve: the REST service (needs the 'service' extra), its job runner a child process
-    unless --runner inline."""
+    unless --runner inline. The checks before serving are the service's (flexswim.service.serve): a
+    refusal is a UsageError of its one line."""
     try:
-        import uvicorn
-        from flexswim.service.app import create_app
-        from flexswim.service.settings import Settings
+        from flexswim.service.serve import ServeError, prepare, serve, settings_from
     except ImportError as exc:  # fastapi, uvicorn and distributed are an optional dependency
         raise UsageError(f"serving needs the 'service' extra (pip install flexswim[service]): {exc}") from exc
     given = {
@@ -318,58 +316,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         for k in ("host", "port", "db", "workers", "runner", "scheduler", "scheduler_file")
     }
     try:
-        settings = Settings(**{k: v for k, v in given.items() if v is not None})
-    except ValidationError as exc:
-        raise UsageError("; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())) from exc
-    if settings.scheduler_file is not None and not settings.scheduler_file.is_file():
-        raise UsageError(
-            f"--scheduler-file {settings.scheduler_file}: no such file (start the scheduler first)"
-        )
-    import sqlite3
-
-    from flexswim.service.store import JobStore
-
-    def listen(host: str, port: int):
-        """A TCP socket listening on host:port (SO_REUSEADDR, as uvicorn's own); connections wait in its
-        backlog until uvicorn serves it. A port in use, or an address that cannot be bound, is a
-        UsageError of one line."""
-        import errno
-        import socket
-
-        try:
-            infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
-        except socket.gaierror as exc:
-            raise UsageError(f"--host {host}: cannot resolve it ({exc.strerror})") from exc
-        family, kind, proto, _, address = infos[0]
-        sock = socket.socket(family, kind, proto)
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            sock.bind(address)
-            # Listen now: two sockets with SO_REUSEADDR may both bind a port that nobody listens on.
-            sock.listen(2048)
-        except OSError as exc:
-            sock.close()
-            if exc.errno == errno.EADDRINUSE:
-                raise UsageError(
-                    f"{host}:{port} is already in use (another flexswim serve?): choose another --port "
-                    "or stop the process that holds it"
-                ) from exc
-            raise UsageError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from exc
-        return sock
-
-    # The port first: a busy one is a one-line error before the store is opened, Dask started or any
-    # job taken over (the app's lifespan, which starts the runner, runs only once uvicorn has it).
-    sock = listen(settings.host, settings.port)
-    try:
-        try:  # a store that cannot be opened is a one-line error here, not a traceback at start-up
-            JobStore(settings.db).close()
-        except sqlite3.Error as exc:
-            raise UsageError(f"--db {settings.db}: cannot open the job store ({exc})") from exc
-        # One API process (no --reload) and its job runner (a child process by default), to which the
-        # embedded cluster belongs. Other `flexswim serve` processes may share the store: jobs are
-        # leased (flexswim.service.store), each runs once.
-        config = uvicorn.Config(create_app(settings), log_level="info")
-        uvicorn.Server(config).run(sockets=[sock])
-    finally:
-        sock.close()
+        settings = settings_from(given)
+        sock = prepare(settings)
+    except ServeError as exc:
+        raise UsageError(str(exc)) from exc
+    serve(settings, sock)
     return 0
