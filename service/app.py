@@ -72,5 +72,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings or Settings()
     for module in (health, jobs, events, figures):
         app.include_router(module.router)
-    app.openapi = partial(problems.openapi, app)
+    # FastAPI's documented way to extend its document: replace the app's openapi method.
+    app.openapi = partial(problems.openapi, app)  # type: ignore[method-assign]
     return app

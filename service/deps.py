@@ -14,6 +14,7 @@ from fastapi import Depends, Request
 
 from .intake import Intake
 from .problems import Problem, shown
+from .rows import JobRow
 from .runner import Runner
 from .runner_process import RunnerProcess
 from .settings import Settings
@@ -68,7 +69,7 @@ async def get_owner(request: Request, settings: SettingsDep) -> str:
 OwnerDep = Annotated[str, Depends(get_owner)]
 
 
-async def get_job(job_id: str, store: StoreDep, who: OwnerDep) -> dict:
+async def get_job(job_id: str, store: StoreDep, who: OwnerDep) -> JobRow:
     """The caller's job ``job_id`` as the store holds it; Problem 404 if there is none."""
     job = store.get(job_id, who)
     if job is None:
@@ -76,4 +77,4 @@ async def get_job(job_id: str, store: StoreDep, who: OwnerDep) -> dict:
     return job
 
 
-JobDep = Annotated[dict, Depends(get_job)]
+JobDep = Annotated[JobRow, Depends(get_job)]

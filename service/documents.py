@@ -22,6 +22,7 @@ class JobDocument(BaseModel):
     in UTC with milliseconds."""
 
     id: str = Field(description="the job's id")
+    # Literal of a tuple constant (kinds, statuses): pydantic reads its values, mypy takes literals only.
     kind: Literal[KINDS]  # type: ignore[valid-type]
     status: Literal[STATUSES]  # type: ignore[valid-type]
     progress: float = Field(ge=0.0, le=1.0, description="fraction done, 0 to 1 (1 once succeeded)")

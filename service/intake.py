@@ -24,12 +24,27 @@ import logging
 import sqlite3
 import threading
 from collections import deque
+from collections.abc import Sequence
+from typing import Protocol
 
+from .job_repository import Created, NewJob
 from .models import Job, job_key
 from .problems import RETRY_AFTER, Problem
+from .rows import JobRow
 from .store import JobStore
 
 log = logging.getLogger("flexswim.service")
+
+# A submission's answer: (job, created), or the exception its client gets.
+Answer = tuple[JobRow, bool] | BaseException
+# A submission waiting: its job, its owner, and where to answer it.
+Waiting = tuple[Job, str, asyncio.AbstractEventLoop, "asyncio.Future[tuple[JobRow, bool]]"]
+
+
+class Submits(Protocol):
+    """What the intake needs of the runner: to be told of the jobs created."""
+
+    def submit_many(self, jobs: Sequence[JobRow]) -> None: ...
 
 
 class Intake:
@@ -37,9 +52,9 @@ class Intake:
     the app's runner (:class:`.runner.Runner` or :class:`.runner_process.RunnerProcess`), told of
     each job created; ``max_queued``: the queue limit, checked by each job's INSERT."""
 
-    def __init__(self, store: JobStore, runner, max_queued: int | None):
+    def __init__(self, store: JobStore, runner: Submits, max_queued: int | None):
         self.store, self.runner, self.max_queued = store, runner, max_queued
-        self._waiting: deque[tuple[Job, str, asyncio.AbstractEventLoop, asyncio.Future]] = deque()
+        self._waiting: deque[Waiting] = deque()
         self._lock = threading.Lock()  # the waiting queue against closing
         self._wake = threading.Event()
         self._closing = False
@@ -57,12 +72,12 @@ class Intake:
         if self._thread is not None:
             self._thread.join()
 
-    async def submit(self, job: Job, who: str) -> tuple[dict, bool]:
+    async def submit(self, job: Job, who: str) -> tuple[JobRow, bool]:
         """(job, created): the live job this body names, or a new one, stored and handed to the
         runner. Problem 503 if the queue is full or the service is stopping; the store's own error
         (sqlite3.Error, a 503 to the client) if it cannot write."""
         loop = asyncio.get_running_loop()
-        answer = loop.create_future()
+        answer: asyncio.Future[tuple[JobRow, bool]] = loop.create_future()
         with self._lock:
             if self._closing:
                 raise Problem(
@@ -80,6 +95,7 @@ class Intake:
                 self._waiting.clear()
                 closing = self._closing
             if batch:
+                answers: list[Answer]
                 try:
                     answers = self._store(batch)
                 except Exception as exc:  # noqa: BLE001 - a bug must answer its batch, not hang it
@@ -92,10 +108,10 @@ class Intake:
             self._wake.wait()  # set by each submission (one made after the check above included)
             self._wake.clear()
 
-    def _store(self, batch: list) -> list:
+    def _store(self, batch: list[Waiting]) -> list[Answer]:
         """Per submission of ``batch``: (job, created), or the exception to raise to its client."""
-        answers: list = [None] * len(batch)
-        todo = []  # (index, (kind, body, key, owner))
+        answers: list[Answer | None] = [None] * len(batch)
+        todo: list[tuple[int, NewJob]] = []  # (index, (kind, body, key, owner))
         for i, (job, who, _, _) in enumerate(batch):
             try:
                 body = job.normalised()
@@ -110,9 +126,10 @@ class Intake:
                 continue
             todo.append((i, (body["kind"], body, key, who)))
         if not todo:
-            return answers
+            return _answered(answers)
+        made: list[Created | sqlite3.Error]
         try:
-            made = self.store.create_many([item for _, item in todo], max_active=self.max_queued)
+            made = list(self.store.create_many([item for _, item in todo], max_active=self.max_queued))
         except sqlite3.Error:  # each one alone: its own answer, created or the store's error
             made = []
             for _, item in todo:
@@ -120,31 +137,33 @@ class Intake:
                     made.append(self.store.create(*item, max_active=self.max_queued))
                 except sqlite3.Error as exc:
                     made.append(exc)
-        created = []
+        created: list[JobRow] = []
         for (i, _), outcome in zip(todo, made, strict=True):
             if isinstance(outcome, Exception):
                 answers[i] = outcome
-            elif outcome[0] is None:
+                continue
+            found, new = outcome
+            if found is None:
                 answers[i] = Problem(
                     503,
                     f"{self.max_queued} jobs queued or running; retry later",
                     headers={"Retry-After": str(RETRY_AFTER)},
                 )
             else:
-                answers[i] = outcome
-                if outcome[1]:
-                    created.append(outcome[0])
+                answers[i] = (found, new)
+                if new:
+                    created.append(found)
         if created:
             try:
                 self.runner.submit_many(created)
             except Exception:  # noqa: BLE001 - stored, so answered; a dead runner's successor takes them
                 log.exception("intake: telling the runner of %d new jobs", len(created))
-        return answers
+        return _answered(answers)
 
     @staticmethod
-    def _answer(batch: list, answers: list) -> None:
+    def _answer(batch: list[Waiting], answers: list[Answer]) -> None:
         """Answer each submission on its event loop: one call per loop for the whole batch."""
-        by_loop: dict[asyncio.AbstractEventLoop, list] = {}
+        by_loop: dict[asyncio.AbstractEventLoop, list[Delivery]] = {}
         for (_, _, loop, future), answer in zip(batch, answers, strict=True):
             by_loop.setdefault(loop, []).append((future, answer))
         for loop, pairs in by_loop.items():
@@ -154,7 +173,16 @@ class Intake:
                 pass
 
 
-def _deliver(pairs: list[tuple[asyncio.Future, object]]) -> None:
+# A submission's future and its answer.
+Delivery = tuple["asyncio.Future[tuple[JobRow, bool]]", Answer]
+
+
+def _answered(answers: list[Answer | None]) -> list[Answer]:
+    """Every submission's answer (each is given one: a slot left empty would be a bug, answered so)."""
+    return [RuntimeError("intake: no answer") if a is None else a for a in answers]
+
+
+def _deliver(pairs: list[Delivery]) -> None:
     for future, answer in pairs:
         if future.done():  # the request was cancelled (its client left); the job stands if stored
             continue

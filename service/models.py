@@ -65,6 +65,7 @@ class PresetSweepJob(JobModel):
     tag: ClassVar[str] = "preset"
     what: ClassVar[str] = "a preset sweep job"
     kind: Literal["sweep"]
+    # Literal of the tuple PRESETS: pydantic reads its values, mypy takes literals only.
     preset: Literal[PRESETS]  # type: ignore[valid-type]
     quick: Flag = Field(False, description="coarse numerics: for trying things, not for numbers")
 
@@ -195,7 +196,7 @@ def describe_errors(exc: ValidationError) -> tuple[str, list[dict]]:
 
     for e in exc.errors():
         loc, ctx = e["loc"], e.get("ctx") or {}
-        model = MODELS.get(loc[0]) if loc else None
+        model = MODELS.get(loc[0]) if loc and isinstance(loc[0], str) else None
         where = ".".join(str(p) for p in (loc[1:] if model else loc))  # the model's tag is no field
         if e["type"] == INVALID_SPEC:
             for field, message, note in ctx["problems"]:

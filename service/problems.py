@@ -178,7 +178,7 @@ HANDLERS = {
 
 
 # -- OpenAPI --------------------------------------------------------------------------------------------
-def problem_doc(description: str) -> dict:
+def problem_doc(description: str) -> dict[str, Any]:
     """An OpenAPI response whose body is a Problem."""
     return {
         "description": description,
@@ -186,13 +186,17 @@ def problem_doc(description: str) -> dict:
     }
 
 
-UNAUTHORIZED = {401: problem_doc("missing or unknown API key (only when API keys are configured)")}
-NOT_FOUND = {404: problem_doc("no such job (or not the caller's)")}
-INVALID = {422: problem_doc("invalid input; `errors` names each field")}
-UNAVAILABLE = {503: problem_doc("the job store cannot be written (full or read-only disk); see Retry-After")}
+# Responses of a route, as FastAPI's ``responses`` takes them (status -> OpenAPI response object).
+Responses = dict[int | str, dict[str, Any]]
+UNAUTHORIZED: Responses = {401: problem_doc("missing or unknown API key (only when API keys are configured)")}
+NOT_FOUND: Responses = {404: problem_doc("no such job (or not the caller's)")}
+INVALID: Responses = {422: problem_doc("invalid input; `errors` names each field")}
+UNAVAILABLE: Responses = {
+    503: problem_doc("the job store cannot be written (full or read-only disk); see Retry-After")
+}
 
 
-def openapi(app: FastAPI) -> dict:
+def openapi(app: FastAPI) -> dict[str, Any]:
     """FastAPI's document of ``app`` (generated from the routes and their models), with the Problem
     schema its error responses reference; made once."""
     if app.openapi_schema is None:
@@ -201,4 +205,5 @@ def openapi(app: FastAPI) -> dict:
         components = doc.setdefault("components", {}).setdefault("schemas", {})
         components.update(schema.pop("$defs", {}))
         components["Problem"] = schema
+        return doc
     return app.openapi_schema

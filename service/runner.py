@@ -33,7 +33,7 @@ from __future__ import annotations
 import importlib
 import logging
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from .collect import Collector
@@ -192,7 +192,10 @@ class Runner:
         if client is None or client.status != "running":
             return 0
         try:
-            info = client.sync(client.scheduler.identity, callback_timeout=HEALTH_TIMEOUT)
+            scheduler = client.scheduler
+            if scheduler is None:  # not connected after all
+                return 0
+            info = client.sync(scheduler.identity, callback_timeout=HEALTH_TIMEOUT)
             return len(info["workers"])
         except Exception:  # noqa: BLE001 - a health check must answer
             return 0
@@ -215,7 +218,7 @@ class Runner:
             return
         self._run(claimed)
 
-    def submit_many(self, jobs: list[JobRow]) -> None:
+    def submit_many(self, jobs: Sequence[JobRow]) -> None:
         """:meth:`submit` for each job, in order."""
         for job in jobs:
             self.submit(job)

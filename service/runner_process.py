@@ -42,8 +42,10 @@ import subprocess
 import sys
 import threading
 from collections import deque
-from typing import IO
+from collections.abc import Iterable, Sequence
+from typing import IO, Any, cast
 
+from .rows import JobRow
 from .runner_child import SETTINGS_ENV
 from .settings import Settings
 from .store import JobStore
@@ -65,8 +67,8 @@ class RunnerProcess:
     def __init__(self, store: JobStore, settings: Settings):
         self.store, self.settings = store, settings
         self.server_id: str | None = None  # the runner's, once it has said it is ready
-        self._proc: subprocess.Popen | None = None
-        self._state = {"workers": 0, "dask": "starting"}
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._state: dict[str, Any] = {"workers": 0, "dask": "starting"}  # as the runner reports it
         self._closing = threading.Event()
         self._supervisor: threading.Thread | None = None
         # Messages the pipe could not take at once, in order, for the sender thread.
@@ -75,7 +77,7 @@ class RunnerProcess:
         self._send_wake = threading.Event()
         # Cancellations waiting for the runner's answer: request number -> (answered, [ok]).
         self._requests = itertools.count()
-        self._replies: dict[int, tuple[threading.Event, list]] = {}
+        self._replies: dict[int, tuple[threading.Event, list[bool]]] = {}
 
     # -- life cycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -100,8 +102,9 @@ class RunnerProcess:
             stdout=subprocess.PIPE,
             env=env,
         )
-        os.set_blocking(proc.stdin.fileno(), False)  # a notification never blocks a request
-        ready = _read_message(proc.stdout, READY_TIMEOUT)
+        stdin, stdout = _stdin(proc), cast(IO[bytes], proc.stdout)  # pipes: made by Popen above
+        os.set_blocking(stdin.fileno(), False)  # a notification never blocks a request
+        ready = _read_message(stdout, READY_TIMEOUT)
         if not ready or not ready.get("ready"):
             proc.kill()
             proc.wait()
@@ -117,9 +120,9 @@ class RunnerProcess:
         self.store.lease_new_jobs(ready["server"], self.settings.lease)
         self._state = {"workers": 0, "dask": "running"}
         log.info("job runner process %d started (server %s)", proc.pid, self.server_id)
-        return proc.stdout
+        return stdout
 
-    def _supervise(self, out: IO[bytes]) -> None:
+    def _supervise(self, out: Iterable[bytes]) -> None:
         """Keep the last state the runner reports; when it dies (its stdout ends), start a new one."""
         failures = 0
         while True:
@@ -149,8 +152,8 @@ class RunnerProcess:
             try:
                 out = self._spawn()
                 failures = 0
-                if self._closing.is_set():  # stopped while it started: it stops too
-                    self._proc.stdin.close()
+                if self._closing.is_set() and self._proc is not None:  # stopped while it started
+                    _stdin(self._proc).close()  # it stops too
             except Exception as exc:  # noqa: BLE001 - tried again later; the jobs wait in the store
                 failures += 1
                 log.error("could not start a job runner process (%s)", exc)
@@ -166,7 +169,7 @@ class RunnerProcess:
         if proc is None:
             return
         try:
-            proc.stdin.close()
+            _stdin(proc).close()
         except OSError:
             pass
         try:
@@ -189,7 +192,7 @@ class RunnerProcess:
         with self._write_lock:
             if not self._backlog:
                 try:
-                    os.write(proc.stdin.fileno(), line)
+                    os.write(_stdin(proc).fileno(), line)
                     return
                 except BlockingIOError:
                     pass
@@ -210,9 +213,10 @@ class RunnerProcess:
                         self._backlog.clear()
                     break
                 try:
-                    select.select([], [proc.stdin], [], 1.0)
+                    stdin = _stdin(proc)
+                    select.select([], [stdin], [], 1.0)
                     with self._write_lock:
-                        os.write(proc.stdin.fileno(), self._backlog[0])
+                        os.write(stdin.fileno(), self._backlog[0])
                         self._backlog.popleft()
                 except BlockingIOError:
                     continue
@@ -220,7 +224,7 @@ class RunnerProcess:
                     with self._write_lock:
                         self._backlog.clear()
 
-    def submit_many(self, jobs: list[dict]) -> None:
+    def submit_many(self, jobs: Sequence[JobRow]) -> None:
         """Jobs were created, claimed by the runner: it runs them. Told in as few writes as the pipe
         takes whole (its atomic size)."""
         lines = [f"r {job['id']}\n".encode() for job in jobs]
@@ -258,9 +262,16 @@ class RunnerProcess:
         return str(self._state.get("dask", "none"))
 
 
-def _read_message(stream: IO[bytes], timeout: float) -> dict | None:
+def _stdin(proc: subprocess.Popen[bytes]) -> IO[bytes]:
+    """The runner's stdin: a pipe (Popen made it), or OSError, as for a runner that has died."""
+    if proc.stdin is None:
+        raise OSError("the runner process has no stdin pipe")
+    return proc.stdin
+
+
+def _read_message(stream: IO[bytes], timeout: float) -> dict[str, Any] | None:
     """The first JSON line of ``stream`` within ``timeout`` s; None if it ends first."""
-    box: list = []
+    box: list[bytes] = []
 
     def read() -> None:
         box.append(stream.readline())

@@ -11,7 +11,7 @@ from fastapi.responses import StreamingResponse
 
 from ..deps import JobDep, OwnerDep, StoreDep
 from ..problems import NOT_FOUND, UNAUTHORIZED
-from ..rows import FINISHED
+from ..rows import FINISHED, JobRow
 
 router = APIRouter(prefix="/v1/jobs")
 
@@ -20,7 +20,7 @@ EVENTS_POLL = 0.2
 EVENTS_KEEPALIVE = 15.0
 
 
-def _frame(event: str, job: dict) -> str:
+def _frame(event: str, job: JobRow) -> str:
     data = {"id": job["id"], "status": job["status"], "progress": job["progress"]}
     return f"event: {event}\ndata: {json.dumps(data)}\n\n"
 

@@ -13,7 +13,7 @@ from ..body import JobBodyRoute
 from ..deps import IntakeDep, JobDep, OwnerDep, RunnerDep, StoreDep
 from ..documents import MAX_LIMIT, MAX_OFFSET, JobDocument, JobList, job_document
 from ..models import JobBody
-from ..problems import INVALID, NOT_FOUND, UNAUTHORIZED, UNAVAILABLE, Problem, problem_doc
+from ..problems import INVALID, NOT_FOUND, UNAUTHORIZED, UNAVAILABLE, Problem, problem_doc, shown
 from ..rows import STATUSES
 
 router = APIRouter(prefix="/v1/jobs", route_class=JobBodyRoute)
@@ -56,6 +56,7 @@ def list_jobs(
     store: StoreDep,
     who: OwnerDep,
     status: Annotated[
+        # Literal of a tuple made of STATUSES: FastAPI reads its values, mypy takes literals only.
         Literal[("", *STATUSES)] | None,  # type: ignore[valid-type]
         Query(description=f"only jobs of this status: one of {', '.join(STATUSES)}; empty or absent: all"),
     ] = None,
@@ -84,7 +85,10 @@ def cancel_job(job: JobDep, store: StoreDep, runner: RunnerDep, who: OwnerDep) -
     """queued or running -> cancelled; a running case stops within about one simulated period."""
     job_id = job["id"]
     if not runner.cancel(job_id):
-        status = store.get(job_id, who)["status"]
+        ended = store.get(job_id, who)
+        if ended is None:  # it had ended, and was deleted meanwhile
+            raise Problem(404, f"no job {shown(job_id)}")
+        status = ended["status"]
         raise Problem(409, f"job {job_id} is {status}: only queued or running jobs can be cancelled")
     return JSONResponse(job_document(store.get(job_id, who) or job))
 
