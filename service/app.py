@@ -1,11 +1,14 @@
 """The REST service (FastAPI), prefix /v1: the app factory and its lifespan.
 
-Run it with ``flexswim serve`` (the API process and, by default, its job runner in a child process,
-to which the embedded cluster belongs) or ``uvicorn --factory flexswim.service.app:create_app``. The
-routes are in :mod:`.routes` (one module per concern), their dependencies in :mod:`.deps`, the job
-models in :mod:`.models`, the RFC 9457 errors in :mod:`.problems`, the job store in :mod:`.store`
-(submissions stored in batches by :mod:`.intake`), the Dask orchestrator in :mod:`.runner`, the
-runner's own process in :mod:`.runner_process` and the worker-side task in :mod:`.tasks`.
+Run it with ``flexswim serve`` (:mod:`.serve`: the API process and, by default, its job runner in a
+child process, to which the embedded cluster belongs) or ``uvicorn --factory
+flexswim.service.app:create_app``. The routes are in :mod:`.routes` (one module per concern), their
+dependencies in :mod:`.deps`, the job models in :mod:`.models` (the documents answered in
+:mod:`.documents`), the RFC 9457 errors in :mod:`.problems`, the job store in :mod:`.store` (made of
+the repositories of :mod:`.job_repository`, :mod:`.leases`, :mod:`.figure_store`, :mod:`.servers`;
+submissions stored in batches by :mod:`.intake`), the Dask orchestrator in :mod:`.runner` (the hub of
+its rooms), the runner's own process in :mod:`.runner_process` and the worker-side task in
+:mod:`.tasks`.
 """
 
 from __future__ import annotations
