@@ -136,7 +136,7 @@ def _headers(api_key: str | None) -> dict:
     return {"Authorization": f"Bearer {api_key}"} if api_key else {}
 
 
-def _sweep_body(
+def sweep_body(
     preset: str | None,
     cases: list[dict] | None,
     quick: bool,
@@ -226,7 +226,7 @@ class Client:
         base: dict | None = None,
     ) -> Job:
         """A sweep job: exactly one of ``preset`` (with ``quick``), ``cases`` or ``grid`` (over ``base``)."""
-        return self.submit(_sweep_body(preset, cases, quick, grid, base))
+        return self.submit(sweep_body(preset, cases, quick, grid, base))
 
     def get(self, job_id: str) -> Job:
         return Job.from_dict(self._request("GET", f"/v1/jobs/{job_id}").json())
@@ -334,7 +334,7 @@ class AsyncClient:
         base: dict | None = None,
     ) -> Job:
         """A sweep job: exactly one of ``preset`` (with ``quick``), ``cases`` or ``grid`` (over ``base``)."""
-        return await self.submit(_sweep_body(preset, cases, quick, grid, base))
+        return await self.submit(sweep_body(preset, cases, quick, grid, base))
 
     async def get(self, job_id: str) -> Job:
         return Job.from_dict((await self._request("GET", f"/v1/jobs/{job_id}")).json())

@@ -27,7 +27,8 @@ after any server's death, and so are those submitted meanwhile (created claimed 
 one more attempt counted). Its output (logs) goes to the API process's standard error.
 
 Run as ``python -m flexswim.service.runner_process`` with the settings as JSON in the environment
-variable ``FLEXSWIM_RUNNER_SETTINGS`` (what :class:`RunnerProcess` does).
+variable ``FLEXSWIM_RUNNER_SETTINGS`` (what :class:`RunnerProcess` does); the runner process itself
+is :mod:`.runner_child`.
 """
 
 from __future__ import annotations
@@ -37,22 +38,21 @@ import json
 import logging
 import os
 import select
-import signal
 import subprocess
 import sys
 import threading
-import time
 from collections import deque
-from typing import IO
+from collections.abc import Iterable, Sequence
+from typing import IO, Any, cast
 
+from .rows import JobRow
+from .runner_child import SETTINGS_ENV
 from .settings import Settings
 from .store import JobStore
 
 log = logging.getLogger("flexswim.service")
 
-SETTINGS_ENV = "FLEXSWIM_RUNNER_SETTINGS"
 READY_TIMEOUT = 300.0  # the longest the API process waits for a runner to start [s]
-STATE_INTERVAL = 1.0  # the runner reads the Dask state this often [s]
 STOP_TIMEOUT = 60.0  # the longest a stop waits for the runner to release its leases [s]
 RESTART_DELAYS = (1.0, 2.0, 4.0, 8.0, 16.0, 30.0)  # before restarting a runner that died [s]
 CANCEL_TIMEOUT = 10.0  # the longest a cancellation waits for the runner's answer [s]
@@ -67,8 +67,8 @@ class RunnerProcess:
     def __init__(self, store: JobStore, settings: Settings):
         self.store, self.settings = store, settings
         self.server_id: str | None = None  # the runner's, once it has said it is ready
-        self._proc: subprocess.Popen | None = None
-        self._state = {"workers": 0, "dask": "starting"}
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._state: dict[str, Any] = {"workers": 0, "dask": "starting"}  # as the runner reports it
         self._closing = threading.Event()
         self._supervisor: threading.Thread | None = None
         # Messages the pipe could not take at once, in order, for the sender thread.
@@ -77,7 +77,7 @@ class RunnerProcess:
         self._send_wake = threading.Event()
         # Cancellations waiting for the runner's answer: request number -> (answered, [ok]).
         self._requests = itertools.count()
-        self._replies: dict[int, tuple[threading.Event, list]] = {}
+        self._replies: dict[int, tuple[threading.Event, list[bool]]] = {}
 
     # -- life cycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -102,8 +102,9 @@ class RunnerProcess:
             stdout=subprocess.PIPE,
             env=env,
         )
-        os.set_blocking(proc.stdin.fileno(), False)  # a notification never blocks a request
-        ready = _read_message(proc.stdout, READY_TIMEOUT)
+        stdin, stdout = _stdin(proc), cast(IO[bytes], proc.stdout)  # pipes: made by Popen above
+        os.set_blocking(stdin.fileno(), False)  # a notification never blocks a request
+        ready = _read_message(stdout, READY_TIMEOUT)
         if not ready or not ready.get("ready"):
             proc.kill()
             proc.wait()
@@ -119,9 +120,9 @@ class RunnerProcess:
         self.store.lease_new_jobs(ready["server"], self.settings.lease)
         self._state = {"workers": 0, "dask": "running"}
         log.info("job runner process %d started (server %s)", proc.pid, self.server_id)
-        return proc.stdout
+        return stdout
 
-    def _supervise(self, out: IO[bytes]) -> None:
+    def _supervise(self, out: Iterable[bytes]) -> None:
         """Keep the last state the runner reports; when it dies (its stdout ends), start a new one."""
         failures = 0
         while True:
@@ -151,8 +152,8 @@ class RunnerProcess:
             try:
                 out = self._spawn()
                 failures = 0
-                if self._closing.is_set():  # stopped while it started: it stops too
-                    self._proc.stdin.close()
+                if self._closing.is_set() and self._proc is not None:  # stopped while it started
+                    _stdin(self._proc).close()  # it stops too
             except Exception as exc:  # noqa: BLE001 - tried again later; the jobs wait in the store
                 failures += 1
                 log.error("could not start a job runner process (%s)", exc)
@@ -168,7 +169,7 @@ class RunnerProcess:
         if proc is None:
             return
         try:
-            proc.stdin.close()
+            _stdin(proc).close()
         except OSError:
             pass
         try:
@@ -191,7 +192,7 @@ class RunnerProcess:
         with self._write_lock:
             if not self._backlog:
                 try:
-                    os.write(proc.stdin.fileno(), line)
+                    os.write(_stdin(proc).fileno(), line)
                     return
                 except BlockingIOError:
                     pass
@@ -212,9 +213,10 @@ class RunnerProcess:
                         self._backlog.clear()
                     break
                 try:
-                    select.select([], [proc.stdin], [], 1.0)
+                    stdin = _stdin(proc)
+                    select.select([], [stdin], [], 1.0)
                     with self._write_lock:
-                        os.write(proc.stdin.fileno(), self._backlog[0])
+                        os.write(stdin.fileno(), self._backlog[0])
                         self._backlog.popleft()
                 except BlockingIOError:
                     continue
@@ -222,7 +224,7 @@ class RunnerProcess:
                     with self._write_lock:
                         self._backlog.clear()
 
-    def submit_many(self, jobs: list[dict]) -> None:
+    def submit_many(self, jobs: Sequence[JobRow]) -> None:
         """Jobs were created, claimed by the runner: it runs them. Told in as few writes as the pipe
         takes whole (its atomic size)."""
         lines = [f"r {job['id']}\n".encode() for job in jobs]
@@ -260,9 +262,16 @@ class RunnerProcess:
         return str(self._state.get("dask", "none"))
 
 
-def _read_message(stream: IO[bytes], timeout: float) -> dict | None:
+def _stdin(proc: subprocess.Popen[bytes]) -> IO[bytes]:
+    """The runner's stdin: a pipe (Popen made it), or OSError, as for a runner that has died."""
+    if proc.stdin is None:
+        raise OSError("the runner process has no stdin pipe")
+    return proc.stdin
+
+
+def _read_message(stream: IO[bytes], timeout: float) -> dict[str, Any] | None:
     """The first JSON line of ``stream`` within ``timeout`` s; None if it ends first."""
-    box: list = []
+    box: list[bytes] = []
 
     def read() -> None:
         box.append(stream.readline())
@@ -278,85 +287,7 @@ def _read_message(stream: IO[bytes], timeout: float) -> dict | None:
         return None
 
 
-# -- the runner process itself -----------------------------------------------------------------------
-def main() -> int:
-    """Run the jobs of the store until stdin ends (see the module's docstring)."""
-    from .runner import Runner
+if __name__ == "__main__":  # the runner process: python -m flexswim.service.runner_process
+    from .runner_child import main
 
-    # The protocol owns the original stdout; anything printed goes to stderr with the logs.
-    channel = os.fdopen(os.dup(1), "w", buffering=1)
-    os.dup2(2, 1)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s:     runner: %(message)s")
-    log.setLevel(logging.INFO)
-    # Ctrl-C in a terminal reaches every process of the group: the API process stops this one by
-    # closing its stdin, after its own shutdown. SIGTERM is a stop too.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _stop_now)
-    settings = Settings(**json.loads(os.environ[SETTINGS_ENV]))
-    store = JobStore(settings.db)
-    runner = Runner(store, settings)
-    lock = threading.Lock()
-
-    def say(message: dict) -> None:
-        """One line to the API process (from the message loop and the state thread)."""
-        with lock:
-            channel.write(json.dumps(message) + "\n")
-
-    try:
-        runner.start()
-        say({"ready": True, "server": runner.server_id})
-        threading.Thread(target=_report_state, args=(runner, say), daemon=True).start()
-        _serve_messages(runner, say)
-    finally:
-        runner.stop()
-        store.close()
-    return 0
-
-
-def _stop_now(*_) -> None:
-    raise SystemExit(0)  # in the main thread, out of whatever it waits for; main's finally stops
-
-
-def _serve_messages(runner, say) -> None:
-    """Act on the API process's messages until its stdin ends; the jobs to run that arrived together
-    are read from the store together (one SELECT)."""
-    pending = b""
-    while True:
-        data = os.read(0, 1 << 16)
-        if not data:
-            return
-        lines = (pending + data).split(b"\n")
-        pending = lines.pop()
-        # A job already cancelled in the store is not queued any more: it does not run.
-        run = [line[2:].decode() for line in lines if line.startswith(b"r ")]
-        for attempt in itertools.count():  # held by this runner, they run only if it reads them
-            try:
-                runner.run_held(run)
-                break
-            except Exception:  # noqa: BLE001 - a store error: tried again until it answers
-                log.exception("reading %d new job(s) from the store; trying again", len(run))
-                time.sleep(min(2.0**attempt, 30.0))
-        for line in lines:
-            if line.startswith(b"x "):
-                n, job_id = line[2:].decode().split(" ", 1)
-                say({"reply": int(n), "ok": runner.cancel(job_id)})
-            elif line.startswith(b"c "):
-                runner.cancelled_elsewhere(line[2:].decode())
-
-
-def _report_state(runner, say) -> None:
-    """Every STATE_INTERVAL s: the Dask state, written when it has changed."""
-    last = None
-    while True:
-        state = {"workers": runner.workers(), "dask": runner.dask_status()}
-        if state != last:
-            try:
-                say(state)
-            except (OSError, ValueError):  # the API process is gone: stdin ends too
-                return
-            last = state
-        time.sleep(STATE_INTERVAL)
-
-
-if __name__ == "__main__":
     sys.exit(main())

@@ -16,6 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_FUNCTION_LINES = 80  # fmu/model
+MAX_SERVICE_MODULE_LINES = 350
 
 
 def _functions(folder: Path):
@@ -32,6 +33,42 @@ def test_no_function_of_the_model_core_is_over_80_lines():
         if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
     ]
     assert not long, long
+
+
+def test_no_module_of_the_service_is_over_350_lines():
+    long = [
+        f"{path.relative_to(ROOT)} ({n} lines)"
+        for path in sorted((ROOT / "service").rglob("*.py"))
+        if (n := len(path.read_text().splitlines())) > MAX_SERVICE_MODULE_LINES
+    ]
+    assert not long, long
+
+
+def test_no_private_name_is_imported_across_packages():
+    """A name with a leading underscore is its module's own: no module imports one from another part
+    of the import root (the model, studies, FMU face, service, clients) nor do the tests."""
+    found = []
+    for path in sorted(
+        [
+            *ROOT.glob("fmu/**/*.py"),
+            *ROOT.glob("service/**/*.py"),
+            *ROOT.glob("clients/**/*.py"),
+            *ROOT.glob("tests/**/*.py"),
+        ]
+    ):
+        here = path.relative_to(ROOT).parts[0]
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("flexswim."):
+                there = node.module.split(".")[1]
+                part = node.module.split(".")[2] if there == "fmu" and node.module.count(".") >= 2 else there
+                mine = path.relative_to(ROOT).parts[1] if here == "fmu" else here
+                if part != mine:
+                    found += [
+                        f"{path.relative_to(ROOT)}:{node.lineno} {node.module}.{a.name}"
+                        for a in node.names
+                        if a.name.startswith("_") and not a.name.startswith("__")
+                    ]
+    assert not found, found
 
 
 def test_the_model_core_checks_no_gait_type():

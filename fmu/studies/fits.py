@@ -277,7 +277,9 @@ def group_by(keys: Sequence[tuple], *columns: np.ndarray) -> dict[tuple, list[np
 
 
 # -- fitting ---------------------------------------------------------------------------------------
-def _columns(cases: list[dict]) -> dict[str, np.ndarray]:
+def fit_columns(cases: list[dict]) -> dict[str, np.ndarray]:
+    """The converged cases with an St as columns (St, A_star, Re, Sw, cp, alpha, study, ...): what the
+    fits select from, each study by its label."""
     ok = [c for c in cases if c.get("converged") and c.get("St")]
     col = {
         "St": [c["St"] for c in ok],
@@ -295,7 +297,7 @@ def _columns(cases: list[dict]) -> dict[str, np.ndarray]:
 def fit_cases(cases: list[dict]) -> dict:
     """The scaling-law fits (docs/MODEL.md, section 7) on the converged cases of each study; each
     fit says its n. A case labelled "mixed" (C_P > 0 and alpha > 0) is in none of them."""
-    c = _columns(cases)
+    c = fit_columns(cases)
     fit: dict[str, Any] = {"n_cases": len(cases), "n_used": int(c["St"].size), "notes": []}
     vd = c["study"] == "vortex-drag"
     pd = c["study"] == "pressure-drag"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from flexswim.clients.client import _sweep_body
+from flexswim.clients.client import sweep_body
 from flexswim.service.models import job_key, normalise_body
 
 
@@ -11,7 +11,7 @@ def test_a_grid_sweep_is_the_job_of_its_cases():
     # The service expands a grid to every combination (first key slowest): the same job as the
     # equivalent list of cases, so both bodies have one key (the second submission deduplicates).
     base = {"drag": {"cp": 0.01}, "numerics": {"panels": 10}}
-    grid = _sweep_body(
+    grid = sweep_body(
         None, None, False, grid={"gait.amplitude": [0.1, 0.2], "drag.cp": [0.01, 0.02]}, base=base
     )
     assert grid == {
@@ -24,7 +24,7 @@ def test_a_grid_sweep_is_the_job_of_its_cases():
         for a in (0.1, 0.2)
         for cp in (0.01, 0.02)
     ]
-    as_cases = _sweep_body(None, cases, False)
+    as_cases = sweep_body(None, cases, False)
     assert job_key(normalise_body(grid)) == job_key(normalise_body(as_cases))
 
 
@@ -40,4 +40,4 @@ def test_a_grid_sweep_is_the_job_of_its_cases():
 def test_a_sweep_body_that_is_not_one_form_is_refused(args, message):
     kw = dict(preset=None, cases=None, quick=False) | args
     with pytest.raises(ValueError, match=message):
-        _sweep_body(kw.pop("preset"), kw.pop("cases"), kw.pop("quick"), **kw)
+        sweep_body(kw.pop("preset"), kw.pop("cases"), kw.pop("quick"), **kw)

@@ -151,8 +151,8 @@ def test_a_mixed_case_is_in_the_same_study_in_the_table_the_fits_and_the_figures
         assert sts == sorted(round(c["St"], 6) for c, s in zip(cases, table, strict=True) if s == study)
     assert all(round(cases[3]["St"], 6) not in sts for sts in drawn.values())
     # The fits select each study by the same label: the mixed case is in none of them.
-    from flexswim.fmu.studies.fits import _columns
+    from flexswim.fmu.studies.fits import fit_columns
     from flexswim.fmu.studies.presets import STUDIES
 
-    labels = list(_columns(cases)["study"])
+    labels = list(fit_columns(cases)["study"])
     assert labels == table and sum(label in STUDIES for label in labels) == len(cases) - 1
