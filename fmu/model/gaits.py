@@ -56,7 +56,11 @@ class Gait(Protocol):
         ...
 
     def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Node positions x, y (m) and velocities u, v (m/s) relative to the reference point."""
+        """Positions x, y (m) and velocities u, v (m/s) of the stations, relative to the reference point."""
+        ...
+
+    def tangents(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """The spine's unit tangent (head to tail) at the stations."""
         ...
 
     def tail_excursion(self) -> float:
@@ -64,15 +68,24 @@ class Gait(Protocol):
         ...
 
 
-def gait_from_spec(spec: Spec, amplitude: float | None = None) -> TravellingWave | RigidPlate:
-    """The gait a spec names, on ``numerics.panels`` panels (``amplitude``: another amplitude input)."""
+def gait_from_spec(
+    spec: Spec, amplitude: float | None = None, stations: tuple[float, ...] | None = None
+) -> TravellingWave | RigidPlate:
+    """The gait a spec names, on ``numerics.panels`` panels (``amplitude``: another amplitude input;
+    ``stations``: the arc lengths, as fractions of L, where its shape is given; None: the N + 1 nodes
+    s_j = j L / N)."""
     g, L, N = spec.gait, spec.body.length, spec.numerics.panels
     if g.type == "wave":
         lam = g.wavelength if g.wavelength is not None else L
         a = g.amplitude if amplitude is None else amplitude
-        return TravellingWave(L, a, lam, g.epsilon, N, spec.body.com)
+        return TravellingWave(L, a, lam, g.epsilon, N, spec.body.com, stations)
     h = g.heave if amplitude is None else amplitude
-    return RigidPlate(L, h, math.radians(g.pitch), math.radians(g.phase), g.pivot, N)
+    return RigidPlate(L, h, math.radians(g.pitch), math.radians(g.phase), g.pivot, N, stations=stations)
+
+
+def _fractions(panels: int, stations: tuple[float, ...] | None) -> np.ndarray:
+    """Arc lengths of the stations as fractions of L: the given ones, or the N + 1 nodes."""
+    return np.linspace(0.0, 1.0, panels + 1) if stations is None else np.asarray(stations, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -93,6 +106,7 @@ class TravellingWave:
     epsilon: float
     panels: int
     com: str = "centroid"
+    stations: tuple[float, ...] | None = None  # arc lengths / L of the shape's points; None: the nodes
 
     def __post_init__(self) -> None:
         slope = self.max_slope()
@@ -124,7 +138,7 @@ class TravellingWave:
         """Quadrature of the spine integrals: Gauss points per node interval (L/2 made a break
         point), their weights, and the index of each node and of s = L/2 in the break points."""
         L, N = self.length, self.panels
-        nodes = np.linspace(0.0, L, N + 1)
+        nodes = np.linspace(0.0, L, N + 1) if self.stations is None else np.asarray(self.stations) * L
         breaks = np.union1d(nodes, [0.5 * L])
         h = np.diff(breaks)[:, None]
         sq = breaks[:-1, None] + h * _GL_X[None, :]
@@ -137,6 +151,15 @@ class TravellingWave:
         sq, w, i_nodes, i_mid, s = self._grid
         wave = Wave(self.amplitude, self.wavelength, self.epsilon, self.length, self.com == "centroid")
         return wave_shape(Quadrature(sq, w, s, i_nodes, i_mid), wave, theta, omega)
+
+    def tangents(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """(-sqrt(1 - y'^2), y') at the stations, y' = dy/ds of the wave."""
+        s = self._grid[4]
+        B = 0.5 * self.amplitude / (1.0 + self.epsilon)
+        k = 2.0 * math.pi / self.wavelength
+        ph = k * s - theta
+        dy = B * (np.sin(ph) / self.length + (s / self.length + self.epsilon) * k * np.cos(ph))
+        return -np.sqrt(1.0 - dy * dy), dy
 
 
 @dataclass(frozen=True)
@@ -156,6 +179,7 @@ class RigidPlate:
     pivot: float
     panels: int
     incidence: float = 0.0
+    stations: tuple[float, ...] | None = None  # arc lengths / L of the shape's points; None: the nodes
 
     lateral_recoil = False  # the heave is prescribed
 
@@ -176,7 +200,7 @@ class RigidPlate:
 
     def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         L, N = self.length, self.panels
-        xi = (self.pivot - np.linspace(0.0, 1.0, N + 1)) * L  # chord coordinate, head positive
+        xi = (self.pivot - _fractions(N, self.stations)) * L  # chord coordinate, head positive
         h = self.heave * math.sin(theta)
         h_dot = self.heave * math.cos(theta) * omega
         a = self.incidence + self.pitch * math.sin(theta + self.phase)
@@ -187,3 +211,9 @@ class RigidPlate:
         u = -xi * sa * a_dot
         v = h_dot + xi * ca * a_dot
         return x, y, u, v
+
+    def tangents(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """(-cos a, -sin a) at every station, a the pitch angle (nose-up positive)."""
+        a = self.incidence + self.pitch * math.sin(theta + self.phase)
+        n = _fractions(self.panels, self.stations).shape[0]
+        return np.full(n, -math.cos(a)), np.full(n, -math.sin(a))

@@ -61,7 +61,7 @@ import numpy as np
 
 from .lattice import Motion, Onset, Shed, Spine, panel_solve, shed_segment
 from .vortex import add_induced_velocity, bound_vortex_force, influence, segment_velocity
-from .wake import Convected, Steps, Wake, adams_bashforth
+from .wake import Steps, Wake
 
 _ZERO2 = np.zeros(2)
 # Time derivatives of the doublets, the impulse and the body motion: backward differences through
@@ -82,12 +82,16 @@ SHEDDING_SCHEMES = ("segment", "point")
 
 @dataclass
 class BodyState:
-    """Spine nodes in the inertial frame at one instant: positions (m) and velocities (m/s)."""
+    """The spine's stations in the inertial frame at one instant: positions (m) and velocities (m/s),
+    and the unit tangent (head to tail) where the lattice needs it (None: the node lattice, whose
+    stations are its nodes)."""
 
     x: np.ndarray
     y: np.ndarray
     u: np.ndarray
     v: np.ndarray
+    tx: np.ndarray | None = None
+    ty: np.ndarray | None = None
 
     @property
     def panels(self) -> int:
@@ -119,10 +123,28 @@ class FlowSolution:
     attached_x: np.ndarray | None = None
     attached_y: np.ndarray | None = None
     tail_xi: float = 0.0
+    # What a coupling iteration lags from the previous one (Dynamics.lagged): the node lattice's slip
+    # velocities, the quarter lattice's suction.
+    lagged: np.ndarray | None = None
+    # Quarter lattice: its near wake as the body sees it (quarter points, m; circulations, m^2/s) and
+    # the shed sheet's length so far (m). None for the node lattice.
+    near_x: np.ndarray | None = None
+    near_y: np.ndarray | None = None
+    near_gamma: np.ndarray | None = None
+    lam: float | None = None
+    body_impulse: np.ndarray | None = None
+    bound_total: float = 0.0
+    tail_term: np.ndarray | None = None
 
     @property
     def bound_circulation(self) -> float:
         return float(self.gamma.sum())
+
+    def lagged_tangential(self, n: int) -> np.ndarray:
+        """The quarter lattice's tangential velocities at its n vortices in ``lagged`` (zeros if none)."""
+        if self.lagged is not None and self.lagged.shape[0] == n + 3:
+            return self.lagged[3:]
+        return np.zeros(n)
 
 
 @dataclass
@@ -143,7 +165,7 @@ class Dynamics:
     drag_force: float
     drag_slope: float
     extra_force: np.ndarray
-    slip: np.ndarray | None = None
+    lagged: np.ndarray | None = None  # the previous iterate's lagged terms (FlowSolution.lagged)
     lateral_free: bool = True  # False: V = 0 (a plate whose heave is prescribed)
 
 
@@ -206,8 +228,12 @@ class VortexFlow:
     for every velocity felt by wake vortices), ``wake_cutoff`` (m behind the tail), ``shedding``
     ("segment" or "point", see the module docstring).
     Drive it with :meth:`start` once, then per step :meth:`convect_wake`, :meth:`solve` (as often as
-    a coupling iteration needs; it changes nothing) and :meth:`commit`.
+    a coupling iteration needs; it changes nothing) and :meth:`commit`. Its body states are given at
+    the spine's N + 1 nodes (``stations`` None), without tangents.
     """
+
+    needs_tangents = False
+    stations: tuple[float, ...] | None = None
 
     def __init__(
         self,
@@ -346,19 +372,7 @@ class VortexFlow:
         if f.stop <= f.start:
             return
         u, v = self._velocities_at_free_wake()
-        lo, hi = f.start, f.stop
-        vortices = Convected(
-            w.x[lo:hi],
-            w.y[lo:hi],
-            u,
-            v,
-            w.u_prev[lo:hi],
-            w.v_prev[lo:hi],
-            w.u_prev2[lo:hi],
-            w.v_prev2[lo:hi],
-            w.age[lo:hi],
-        )
-        adams_bashforth(vortices, Steps(dt, self._last_dt or 0.0, self._last_dt2 or 0.0, WAKE_ORDER))
+        w.convect(u, v, Steps(dt, self._last_dt or 0.0, self._last_dt2 or 0.0, WAKE_ORDER))
 
     def _velocities_at_free_wake(self) -> tuple[np.ndarray, np.ndarray]:
         w, a, f = self.wake, self.wake.active, self.wake.free
@@ -423,6 +437,7 @@ class VortexFlow:
             impulse=impulse,
             panel_load=sol.load,
             slip=sol.slip,
+            lagged=sol.slip,
             velocity=sol.velocity if dynamics is not None else None,
             attached_xi=place.xi,
             attached_x=place.x,
@@ -485,7 +500,7 @@ class VortexFlow:
         if dynamics is None:
             return Motion(False, True, _ZERO2, _ZERO2, _ZERO2, 0.0, 0.0, last_slip, 0.0, 0.0)
         d = dynamics
-        slip = d.slip if d.slip is not None else last_slip
+        slip = d.lagged if d.lagged is not None else last_slip
         gu, gv = d.velocity_iterate
         return Motion(
             True,
@@ -563,6 +578,24 @@ class VortexFlow:
         if self.body is None:
             raise RuntimeError("the flow has not started: no committed body state")
         return self.body
+
+    def deformation_power(self, sol: FlowSolution, velocity: np.ndarray) -> float:
+        """Power the body spends on its deformation, W/m: P = - sum_i load_i n_i . (v_i - (U, V)).
+
+        load_i is panel i's pressure jump times its length along its normal n_i (the force on the
+        body), v_i the panel's velocity at the committed body state. Zero before the first solve
+        with a history (the initial state).
+        """
+        load = np.asarray(sol.panel_load, dtype=float)
+        if not load.any():
+            return 0.0
+        body = self.committed_body
+        tx, ty = np.diff(body.x), np.diff(body.y)
+        ell = np.hypot(tx, ty)
+        nx, ny = -ty / ell, tx / ell  # the panels' normals, as in the kernels
+        u = 0.5 * (body.u[1:] + body.u[:-1]) - velocity[0]
+        v = 0.5 * (body.v[1:] + body.v[:-1]) - velocity[1]
+        return float(-(load * (nx * u + ny * v)).sum())
 
     def total_circulation(self) -> float:
         """Bound plus all wake circulation at the last committed time (zero by Kelvin)."""

@@ -255,11 +255,28 @@ class Numerics(_Model):
         description="panel: the time-stepping panel method; linear: small-amplitude linear theory "
         "(same result fields, in milliseconds)",
     )
+    lattice: Literal["quarter", "node"] = Field(
+        "node",
+        description="body lattice: quarter (lumped vortices at the quarter points of N equal elements, "
+        "collocation at their three-quarter points, the wake continuing the lattice: second order in 1/N) "
+        "or node (the previous default: doublet panels as node vortices, midpoint collocation, shedding "
+        "by numerics.shedding: first order in 1/N; the paper's scheme with shedding = point)",
+    )
     shedding: Literal["segment", "point"] = Field(
         "segment",
-        description="Kutta shedding scheme: segment (the default, a lattice-consistent shed segment) or "
-        "point (the paper's: one point vortex per step, placed as the classic unsteady panel method does)",
+        description="Kutta shedding scheme of the node lattice: segment (a lattice-consistent shed segment) "
+        "or point (the paper's: one point vortex per step, placed as the classic unsteady panel method "
+        "does); the quarter lattice sheds into its own wake lattice",
     )
+
+    @model_validator(mode="after")
+    def _shedding_of_the_lattice(self) -> Numerics:
+        if self.lattice == "quarter" and self.shedding == "point":
+            raise ValueError(
+                "numerics.shedding = 'point' is the node lattice's (the paper's scheme: numerics.lattice = "
+                "'node'); the quarter lattice sheds into its own wake lattice (leave shedding at 'segment')"
+            )
+        return self
 
     @field_validator("panels", "steps_per_period", "max_periods", mode="before")
     @classmethod

@@ -22,6 +22,7 @@ import numpy as np
 from .drag import drag_on
 from .gaits import Gait, gait_from_spec
 from .panel import BACKWARD_ORDER, BodyState, Dynamics, FlowSolution, VortexFlow, backward_weights
+from .quarter import QuarterFlow
 from .schema import Spec
 
 RECORD_FIELDS = (
@@ -57,6 +58,16 @@ class SimulationFailed(RuntimeError):
     """The state became non-finite; the simulation cannot go on."""
 
 
+def make_flow(spec: Spec) -> VortexFlow | QuarterFlow:
+    """The flow of the spec's body lattice (numerics.lattice): the quarter lattice, or the node lattice
+    with the spec's shedding scheme."""
+    L, num = spec.body.length, spec.numerics
+    core, cutoff = num.vortex_core * L, num.wake_cutoff * L
+    if num.lattice == "quarter":
+        return QuarterFlow(L, spec.fluid.density, core, cutoff, num.panels)
+    return VortexFlow(L, spec.fluid.density, core, cutoff, shedding=num.shedding)
+
+
 @dataclass
 class Inputs:
     """What a co-simulation master may change between steps."""
@@ -77,12 +88,8 @@ class Simulation:
 
     def __init__(self, spec: Spec, initial_speed: float | None = None, frequency_ramp_periods: float = 0.0):
         self.spec = spec
-        L = spec.body.length
-        self.gait: Gait = gait_from_spec(spec)
-        num = spec.numerics
-        self.flow = VortexFlow(
-            L, spec.fluid.density, num.vortex_core * L, num.wake_cutoff * L, shedding=num.shedding
-        )
+        self.flow = make_flow(spec)
+        self.gait: Gait = gait_from_spec(spec, stations=self.flow.stations)
         self.dt = spec.dt
         self.inputs = Inputs(self.gait.amplitude, spec.gait.frequency, spec.drag.cp, spec.drag.alpha)
         self.towed = spec.motion.type == "towed"
@@ -191,7 +198,8 @@ class Simulation:
             xm, ym, _, _ = self.gait.with_amplitude(amp - eps).shape(theta, self.omega)
             u = u + rate * (xp - xm) / (2 * eps)
             v = v + rate * (yp - ym) / (2 * eps)
-        return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1])
+        tx, ty = self.gait.tangents(theta) if self.flow.needs_tangents else (None, None)
+        return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1], tx, ty)
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, dt: float | None = None) -> None:
@@ -237,7 +245,7 @@ class Simulation:
         vel_hist = sum(wi * m[1] for wi, m in zip(w[:-1], hist, strict=True))
         pos_hist = sum(wi * m[0] for wi, m in zip(w[:-1], hist, strict=True))
         iterate = _Relaxation(self.velocity.copy(), self.inputs.frequency * self.spec.body.length)
-        slip = None
+        lagged = None
         extra = np.zeros(2)
         # The position comes from a predicted velocity (quadratic extrapolation of the last three)
         # and stays fixed while the velocity is iterated: with wake vortices close to a slow body,
@@ -251,10 +259,10 @@ class Simulation:
             body = self.body_state(theta, position, guess, t)
             drag, slope = self.parasitic_drag(guess[0])
             dynamics = Dynamics(
-                self.mass, vel_hist, guess, drag, slope, extra, slip, self.gait.lateral_recoil
+                self.mass, vel_hist, guess, drag, slope, extra, lagged, self.gait.lateral_recoil
             )
             sol = self.flow.solve(body, t, dynamics)
-            slip = sol.slip
+            lagged = sol.lagged
             if self.spec.numerics.leading_edge_suction:
                 extra = sol.suction
             assert sol.velocity is not None  # a solve with dynamics solves for the velocity
@@ -310,24 +318,13 @@ class Simulation:
         return f
 
     def deformation_power(self, sol: FlowSolution) -> float:
-        """Power the body spends on its deformation, W/m: P = - sum_i load_i n_i . (v_i - (U, V)).
-
-        load_i is panel i's pressure jump times its length along its normal n_i (the force on the
-        body), v_i the panel's velocity. This is the P of linear theory's energy balance
-        P = U (T_p + S) + E (see ``linear``): the work of the force on the reference point's own
-        motion, F . (U, V), is left out (it goes to the body's kinetic energy and the parasitic drag).
-        Zero before the first solve with a history (the initial state).
+        """Power the body spends on its deformation, W/m (the flow's loads against the shape's
+        velocities relative to the reference point; see the flow's deformation_power). This is the P
+        of linear theory's energy balance P = U (T_p + S) + E (see ``linear``): the work of the force
+        on the reference point's own motion, F . (U, V), is left out (it goes to the body's kinetic
+        energy and the parasitic drag). Zero before the first solve with a history (the initial state).
         """
-        load = np.asarray(sol.panel_load, dtype=float)
-        if not load.any():
-            return 0.0
-        body = self.flow.committed_body
-        tx, ty = np.diff(body.x), np.diff(body.y)
-        ell = np.hypot(tx, ty)
-        nx, ny = -ty / ell, tx / ell  # the panels' normals, as in the kernels
-        u = 0.5 * (body.u[1:] + body.u[:-1]) - self.velocity[0]
-        v = 0.5 * (body.v[1:] + body.v[:-1]) - self.velocity[1]
-        return float(-(load * (nx * u + ny * v)).sum())
+        return self.flow.deformation_power(sol, self.velocity)
 
     def _record(self, sol: FlowSolution) -> None:
         f = self.hydrodynamic_force(sol)
@@ -349,7 +346,7 @@ class Simulation:
             sol.suction[1],
             -self.parasitic_drag(self.velocity[0])[0],
             sol.bound_circulation,
-            self.flow.total_circulation() if self.steps else sol.gamma.sum(),
+            self.flow.total_circulation(),
             self.deformation_power(sol),
         )
         if self._n_rec == r.shape[0]:

@@ -153,6 +153,16 @@ class Wake:
             self.cluster_coef = np.vstack((self.cluster_coef, a[None, :]))
             self.n_clustered += CLUSTER_SIZE
 
+    def convect(self, u: np.ndarray, v: np.ndarray, steps: Steps) -> None:
+        """Move the free vortices with their velocities (u, v) now (m/s) by Adams-Bashforth over the
+        step ``steps`` (:func:`adams_bashforth`), in place."""
+        lo, hi = self.free.start, self.free.stop
+        vortices = Convected(
+            self.x[lo:hi], self.y[lo:hi], u, v,
+            self.u_prev[lo:hi], self.v_prev[lo:hi], self.u_prev2[lo:hi], self.v_prev2[lo:hi], self.age[lo:hi],
+        )  # fmt: skip
+        adams_bashforth(vortices, steps)
+
     def add_frozen_velocity(self, px: np.ndarray, py: np.ndarray, u: np.ndarray, v: np.ndarray) -> None:
         """Add the velocity (m/s) of the frozen far wake at points p to (u, v) (exact kernel; they
         are far away)."""
