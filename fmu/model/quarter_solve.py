@@ -104,12 +104,13 @@ class _Lagged:
 
 
 def _lattice(body: BodyState, gu: float, gv: float) -> _Lattice:
-    nx, ny = -body.ty, body.tx  # type: ignore[operator]
+    assert body.tx is not None and body.ty is not None, "the quarter lattice needs the tangents"
+    nx, ny = -body.ty, body.tx
     v, c = slice(1, -1, 2), slice(2, -1, 2)
     return _Lattice(
         body.x[v], body.y[v], nx[v], ny[v], body.x[c], body.y[c], nx[c], ny[c],
         body.u[c] - gu, body.v[c] - gv, body.u[v] - gu, body.v[v] - gv,
-        np.array([body.x[-1], body.y[-1]]), np.array([nx[-1], ny[-1]]), np.array([body.tx[0], body.ty[0]]),  # type: ignore[index]
+        np.array([body.x[-1], body.y[-1]]), np.array([nx[-1], ny[-1]]), np.array([body.tx[0], body.ty[0]]),
     )  # fmt: skip
 
 
