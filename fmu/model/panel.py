@@ -126,11 +126,9 @@ class FlowSolution:
     # What a coupling iteration lags from the previous one (Dynamics.lagged): the node lattice's slip
     # velocities, the quarter lattice's suction.
     lagged: np.ndarray | None = None
-    # Quarter lattice: its near wake as the body sees it (quarter points, m; circulations, m^2/s) and
-    # the shed sheet's length so far (m). None for the node lattice.
-    near_x: np.ndarray | None = None
-    near_y: np.ndarray | None = None
-    near_gamma: np.ndarray | None = None
+    # Quarter lattice (None for the node lattice): the shed sheet's length so far (m), and the terms
+    # of its force differenced in time: the bound vortices' impulse (kg/s per span), the bound
+    # circulation (m^2/s) and G (t_y, -t_x) at the edge (quarter_solve.py).
     lam: float | None = None
     body_impulse: np.ndarray | None = None
     bound_total: float = 0.0
@@ -167,6 +165,9 @@ class Dynamics:
     extra_force: np.ndarray
     lagged: np.ndarray | None = None  # the previous iterate's lagged terms (FlowSolution.lagged)
     lateral_free: bool = True  # False: V = 0 (a plate whose heave is prescribed)
+    # The step's predicted velocity (the extrapolation that placed the body), the same in every
+    # iteration: what the quarter lattice's shared part of a step is computed with.
+    velocity_predicted: np.ndarray | None = None
 
 
 @dataclass
@@ -234,6 +235,7 @@ class VortexFlow:
 
     needs_tangents = False
     stations: tuple[float, ...] | None = None
+    start_from_prediction = False  # the coupling starts from the last velocity (Simulation._coupled_step)
 
     def __init__(
         self,

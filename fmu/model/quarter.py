@@ -47,12 +47,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .panel import BACKWARD_ORDER, WAKE_ORDER, BodyState, Dynamics, FlowSolution, backward_weights
 from .vortex import add_induced_velocity, influence
 from .wake import Steps, Wake
+
+if TYPE_CHECKING:
+    from .quarter_solve import _Step
 
 HISTORY_POINTS = 4  # the bound circulation history is interpolated in lam through this many points
 
@@ -84,6 +88,7 @@ class QuarterFlow:
     commit. ``body`` states are given at :func:`quarter_stations` with their tangents."""
 
     needs_tangents = True
+    start_from_prediction = True  # the coupling starts from the predicted velocity (Simulation._coupled_step)
 
     def __init__(self, length: float, density: float, vortex_core: float, wake_cutoff: float, panels: int):
         self.length = length
@@ -103,6 +108,7 @@ class QuarterFlow:
         self._shed_from = np.zeros(1024)
         self._shed_mid = np.zeros(1024)
         self._u_tail = np.zeros(2)
+        self.step_cache: _Step | None = None  # the current step's shared part (quarter_solve.prepare)
         self._last_dt: float | None = None
         self._last_dt2: float | None = None
         self.t = 0.0
@@ -251,6 +257,7 @@ class QuarterFlow:
         self.history = self.history[-BACKWARD_ORDER + 1 :] + [sol]
         self.body = body
         self.t = sol.t
+        self.step_cache = None
         w.freeze_beyond(body.x[-1] - self.wake_cutoff, body.x[-1], body.y[-1], self.delta2)
         self._u_tail = self._fluid_velocity_at_tail(body, sol)
 
@@ -276,25 +283,9 @@ class QuarterFlow:
         """G at shed lengths ``lam`` (array) as (const, coef): G = const + coef * G_now, by Lagrange
         interpolation through the HISTORY_POINTS nearest of the committed (lam, G) and the current
         (lam_now, G_now); G = 0 before the start (lam <= 0)."""
-        pts = np.append(self._lam, lam_now)
-        vals = np.append(self._G, 0.0)  # the current value enters through coef
-        n = pts.shape[0]
-        k = min(HISTORY_POINTS, n)
-        i = np.searchsorted(pts, lam)
-        lo = np.clip(i - k // 2, 0, n - k)
-        idx = lo[:, None] + np.arange(k)[None, :]  # each row: its k interpolation points
-        x = pts[idx]
-        weights = np.ones_like(x)
-        for a in range(k):
-            for b in range(k):
-                if a != b:
-                    weights[:, a] *= (lam - x[:, b]) / (x[:, a] - x[:, b])
-        const = (weights * vals[idx]).sum(axis=1)
-        coef = (weights * (idx == n - 1)).sum(axis=1)
-        before = lam <= 0.0
-        const[before] = 0.0
-        coef[before] = 0.0
-        return const, coef
+        from .quarter_kernels import history_at
+
+        return history_at(np.append(self._lam, lam_now), self._G, np.ascontiguousarray(lam), HISTORY_POINTS)
 
     def wake_view(self, body: BodyState, dt: float) -> _View:
         """The lattice view of the active wake for a step of dt ending at the body state given, with

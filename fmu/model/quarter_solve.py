@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .panel import BACKWARD_ORDER, BodyState, Dynamics, FlowSolution
+from .quarter_kernels import Coupling, Iterate, StepArrays, iterate
 from .vortex import add_induced_velocity, influence
 
 if TYPE_CHECKING:
@@ -127,126 +128,107 @@ def _onset(flow: QuarterFlow, lat: _Lattice, view: _View) -> _Onset:
     return _Onset(u, v, uk, vk)
 
 
-def _force_rows(flow, lat, view, onset, past, w, lag: _Lagged) -> tuple[np.ndarray, ...]:  # noqa: PLR0913
-    """The total force (impulse) and the pressure force as rows linear in Gamma, ``a @ Gamma + b``
-    each (module docstring), the lagged terms taken from ``lag``: (total a, b, pressure a, b)."""
-    rho, N, h = flow.rho, lat.xv.shape[0], flow.h
-    N2 = slice(N, 2 * N)
-    tail = np.array([lat.tail[1], -lat.tail[0]])
-    hist = lambda name: w[:-1] @ np.array([getattr(p, name) for p in past])  # noqa: E731
-    uw = onset.u_const[N2] + onset.u_coef[N2] * lag.G
-    vw = onset.v_const[N2] + onset.v_coef[N2] * lag.G
-    fa = -w[-1] * rho * np.array([lat.yv, -lat.xv]) + rho * np.array([vw, -uw])
-    turn = -lat.tail_normal  # (t_y, -t_x) at the edge
-    fa += (rho * w[-1] * (tail - 0.25 * h * turn))[:, None]
-    fb = -hist("body_impulse") + rho * hist("bound_total") * tail - rho * 0.25 * h * hist("tail_term")
-    # Pressure: -rho dGamma_k/dt R(P_TE - P_k) - rho V_k Gamma_k n_k, then the junction load.
-    arm = np.array([-(lat.tail[1] - lat.yv), lat.tail[0] - lat.xv])
-    pa = -rho * w[-1] * arm - rho * lag.tangential * np.array([lat.nvx, lat.nvy])
-    pb = -rho * arm @ hist("gamma")
-    n = lat.tail_normal
-    pa = pa + np.outer(n, fa[1] - pa[1]) / n[1]
-    pb = pb + n * (fb[1] - lag.suction[1] - pb[1]) / n[1]
-    return fa, fb, pa, pb
+@dataclass
+class _Step:
+    """What a step's coupling iterations share: the backward-difference weights and their history
+    sums, the lattice's points, the wake's lattice view and its velocity at the lattice, and the
+    bound vortices' influence at the collocation points and at each other."""
+
+    t: float
+    key: bytes
+    lat: _Lattice
+    view: _View
+    arrays: StepArrays
+
+
+HISTORY_FIELDS = ("body_impulse", "bound_total", "tail_term", "gamma", "mu")
+
+
+def prepare(flow: QuarterFlow, body: BodyState, t: float, velocity: np.ndarray) -> _Step:
+    """The step's shared part at time t for the body's positions (``velocity``: the reference
+    velocity the body's node velocities hold, which sets the sheet's speed off the edge)."""
+    past = flow.history[-BACKWARD_ORDER:]
+    w = flow.backward(past, t)
+    lat = _lattice(body, float(velocity[0]), float(velocity[1]))
+    view = flow.wake_view(body, t - past[-1].t)
+    kuv, kvv = influence(lat.xv, lat.yv, lat.xv, lat.yv, 1e-300)
+    np.fill_diagonal(kuv, 0.0)
+    np.fill_diagonal(kvv, 0.0)
+    ku, kv = influence(lat.cx, lat.cy, lat.xv, lat.yv, 0.0)
+    hist = {name: w[:-1] @ np.array([getattr(p, name) for p in past]) for name in HISTORY_FIELDS}
+    o = _onset(flow, lat, view)
+    arrays = StepArrays(
+        lat.xv, lat.yv, lat.nvx, lat.nvy, lat.cnx, lat.cny, lat.su, lat.sv, lat.vu, lat.vv,
+        lat.tail, lat.tail_normal, lat.head_tangent, o.u_const, o.v_const, o.u_coef, o.v_coef,
+        ku, kv, kuv, kvv, hist["body_impulse"], float(hist["bound_total"]), hist["tail_term"],
+        hist["gamma"], hist["mu"], float(w[-1]), flow.rho, flow.h,
+    )  # fmt: skip
+    return _Step(t, _key(body, t), lat, view, arrays)
+
+
+def _key(body: BodyState, t: float) -> bytes:
+    return np.float64(t).tobytes() + body.x.tobytes() + body.y.tobytes()
 
 
 def solve(flow: QuarterFlow, body: BodyState, t: float, dynamics: Dynamics | None) -> FlowSolution:
-    """The flow at time t for the body state given (module docstring); changes no state."""
-    past = flow.history[-BACKWARD_ORDER:]
-    w = flow.backward(past, t)
+    """The flow at time t for the body state given (module docstring); changes no state. The step's
+    shared part (:func:`prepare`) is kept while the body's positions and t stay the same (the
+    coupling's iterations change only its velocity)."""
     gu, gv = dynamics.velocity_iterate if dynamics is not None else (0.0, 0.0)
-    lat = _lattice(body, gu, gv)
-    view = flow.wake_view(body, t - past[-1].t)
-    onset = _onset(flow, lat, view)
-    N = lat.xv.shape[0]
-    ku, kv = influence(lat.cx, lat.cy, lat.xv, lat.yv, 0.0)
+    step = flow.step_cache
+    if step is None or step.key != _key(body, t):
+        ref = np.zeros(2)
+        if dynamics is not None:
+            ref = (
+                dynamics.velocity_iterate
+                if dynamics.velocity_predicted is None
+                else dynamics.velocity_predicted
+            )
+        body_ref = BodyState(body.x, body.y, body.u - gu + ref[0], body.v - gv + ref[1], body.tx, body.ty)
+        step = flow.step_cache = prepare(flow, body_ref, t, ref)
+    N = step.lat.xv.shape[0]
     last = flow.history[-1]
     if dynamics is not None and dynamics.lagged is not None:
         lag = _Lagged.unpack(dynamics.lagged)
     else:
         lag = _Lagged(last.suction, flow.committed_bound_circulation, last.lagged_tangential(N))
-    z = _linear_system(
-        lat, onset, (ku, kv), _force_rows(flow, lat, view, onset, past, w, lag), w[-1], dynamics, lag
-    )
-    gamma = z[:N]
-    velocity = z[N : N + 2] if dynamics is not None else np.zeros(2)
-    return _solution(flow, body, lat, view, onset, (ku, kv), gamma, velocity, past, w, t, dynamics)
+    return _solution(flow, body, step, iterate(step.arrays, _coupling(dynamics, lag)), dynamics is not None)
 
 
-def _linear_system(lat, onset, kb, rows, w_now, dynamics, lag) -> np.ndarray:  # noqa: PLR0913
-    """Solve no penetration at the collocation points (and Newton's law along x and y when free)."""
-    N = lat.xv.shape[0]
-    cn = slice(0, N)
-    ku, kv = kb
-    m = N + 2 if dynamics is not None else N
-    A = np.zeros((m, m))
-    rhs = np.zeros(m)
-    A[:N, :N] = ku * lat.cnx[:, None] + kv * lat.cny[:, None]
-    A[:N, :N] += (onset.u_coef[cn] * lat.cnx + onset.v_coef[cn] * lat.cny)[:, None]  # the wake's G_now share
-    rhs[:N] = (lat.su - onset.u_const[cn]) * lat.cnx + (lat.sv - onset.v_const[cn]) * lat.cny
-    if dynamics is None:
-        return np.linalg.solve(A, rhs)
-    d = dynamics
-    _, _, pa, pb = rows
-    A[:N, N], A[:N, N + 1] = -lat.cnx, -lat.cny
-    # M (w_now U + hist) = F_pressure(Gamma) + extra + drag(U); extra: the lagged suction, when chosen.
-    for k in range(2):
-        A[N + k, :N] = -pa[k]
-        A[N + k, N + k] = d.mass[k] * w_now
-        rhs[N + k] = -d.mass[k] * d.velocity_history[k] + d.extra_force[k] + pb[k]
-    A[N, N] -= d.drag_slope
-    rhs[N] += d.drag_force - d.drag_slope * d.velocity_iterate[0]
-    if not d.lateral_free:
-        A[N + 1] = 0.0
-        A[N + 1, N + 1] = 1.0
-        rhs[N + 1] = 0.0
-    return np.linalg.solve(A, rhs)
+def _coupling(d: Dynamics | None, lag: _Lagged) -> Coupling:
+    z2 = np.zeros(2)
+    if d is None:
+        return Coupling(False, True, z2, z2, z2, 0.0, 0.0, 0.0, lag.suction, lag.G, lag.tangential)
+    return Coupling(
+        True, d.lateral_free, d.mass, d.velocity_history, d.extra_force, d.drag_force, d.drag_slope,
+        float(d.velocity_iterate[0]), lag.suction, lag.G, lag.tangential,
+    )  # fmt: skip
 
 
-def _solution(flow, body, lat, view, onset, kb, gamma, velocity, past, w, t, dynamics) -> FlowSolution:  # noqa: PLR0913
-    """Circulations, the forces (total, suction, pressure), the element loads and what to lag."""
-    N = gamma.shape[0]
-    G = float(gamma.sum())
-    N2 = slice(N, 2 * N)
-    # Velocity at the vortices: the bound vortices' (exact kernel, no self term) and the wake's.
-    kuv, kvv = influence(lat.xv, lat.yv, lat.xv, lat.yv, 1e-300)
-    np.fill_diagonal(kuv, 0.0)
-    np.fill_diagonal(kvv, 0.0)
-    ub, vb = kuv @ gamma, kvv @ gamma
-    ku, kv = kb
-    rest = flow.interpolate_to_vortices(-((ku @ gamma) * lat.cnx + (kv @ gamma) * lat.cny))
-    suction = flow.rho * float(gamma @ (ub * lat.nvx + vb * lat.nvy + rest)) * lat.head_tangent
-    vel_u = ub + onset.u_const[N2] + onset.u_coef[N2] * G - lat.vu - velocity[0]
-    vel_v = vb + onset.v_const[N2] + onset.v_coef[N2] * G - lat.vv - velocity[1]
-    tangential = vel_u * lat.nvy - vel_v * lat.nvx  # . t, t = (n_y, -n_x)
-    fa, fb, pa, pb = _force_rows(flow, lat, view, onset, past, w, _Lagged(suction, G, tangential))
-    # Element loads (the deformation power only): rho (h D(mean mu)/Dt - V Gamma) along the normal.
-    mu = -np.cumsum(gamma)
-    mu_mean = 0.25 * np.append(0.0, mu[:-1]) + 0.75 * mu
-    dmu = w[-1] * mu_mean + w[:-1] @ np.array([p.mu for p in past])
-    load = flow.rho * (flow.h * dmu - gamma * tangential)
-    shed = 0.5 * view.shed_length  # the step's sheet becomes a free vortex at its middle
+def _solution(flow: QuarterFlow, body: BodyState, step: _Step, it: Iterate, free: bool) -> FlowSolution:
+    """The FlowSolution of one iteration: its circulations and forces, the sheet shed during the step
+    (a free vortex at its middle, on the edge's tangent), and what the next iteration lags."""
+    lat, view, G = step.lat, step.view, float(it.G)
+    assert body.tx is not None and body.ty is not None
+    shed = 0.5 * view.shed_length
+    body_impulse = flow.rho * np.array([it.gamma @ lat.yv, -(it.gamma @ lat.xv)])
     return FlowSolution(
-        t=t,
-        gamma=gamma,
+        t=step.t,
+        gamma=it.gamma,
         gamma_new=flow.committed_bound_circulation - G,
         x_new=float(body.x[-1] + shed * body.tx[-1]),
         y_new=float(body.y[-1] + shed * body.ty[-1]),
-        mu=mu_mean,
-        force_pressure=pa @ gamma + pb,
-        force_impulse=fa @ gamma + fb,
-        suction=suction,
-        impulse=flow.rho
-        * np.array([gamma @ lat.yv + view.w_const @ view.y, -(gamma @ lat.xv + view.w_const @ view.x)]),
-        panel_load=load,
+        mu=it.mu_mean,
+        force_pressure=it.force_pressure,
+        force_impulse=it.force_impulse,
+        suction=it.suction,
+        impulse=body_impulse,  # the bound vortices' (the wake's enters the force through the body)
+        panel_load=it.load,
         slip=None,
-        lagged=_Lagged(suction, G, tangential).pack(),
-        velocity=velocity if dynamics is not None else None,
-        near_x=view.x,
-        near_y=view.y,
-        near_gamma=view.w_const + view.w_coef * G,
+        lagged=_Lagged(it.suction, G, it.tangential).pack(),
+        velocity=it.velocity if free else None,
         lam=view.lam,
-        body_impulse=flow.rho * np.array([gamma @ lat.yv, -(gamma @ lat.xv)]),
+        body_impulse=body_impulse,
         bound_total=G,
         tail_term=-G * lat.tail_normal,
     )

@@ -111,6 +111,7 @@ class Simulation:
         self._ramp: tuple[float, float, float, float] | None = None  # amplitude: (t0, A0, A1, duration)
         self._f_ramp: tuple[float, float, float, float] | None = None  # frequency: (t0, f0, f1, duration)
         self._motion: list[tuple[np.ndarray, np.ndarray]] = []  # (position, velocity), last few
+        self._shape_cache: tuple | None = None  # (key, shape) of the last phase and time asked for
         self.settled_at: float | None = (
             None  # when the first wake vortices froze (s): the wake's transient ends
         )
@@ -188,7 +189,17 @@ class Simulation:
         self, theta: float, position: np.ndarray, velocity: np.ndarray, t: float | None = None
     ) -> BodyState:
         """Nodes in the inertial frame at phase theta (and time t, for an amplitude ramp)."""
-        amp, rate = self.amplitude_at(self.t if t is None else t)
+        x, y, u, v, tx, ty = self._shape(theta, self.t if t is None else t)
+        return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1], tx, ty)
+
+    def _shape(self, theta: float, t: float) -> tuple:
+        """The gait's stations relative to the reference point at phase theta and time t: x, y, u, v
+        and the tangents (None where the flow needs none). Kept for the step's iterations, which
+        ask for the same phase and time."""
+        key = (theta, t, self.omega, self.inputs.amplitude, self._ramp)
+        if self._shape_cache is not None and self._shape_cache[0] == key:
+            return self._shape_cache[1]
+        amp, rate = self.amplitude_at(t)
         self.gait = self.gait.with_amplitude(amp)
         x, y, u, v = self.gait.shape(theta, self.omega)
         if rate:
@@ -199,7 +210,9 @@ class Simulation:
             u = u + rate * (xp - xm) / (2 * eps)
             v = v + rate * (yp - ym) / (2 * eps)
         tx, ty = self.gait.tangents(theta) if self.flow.needs_tangents else (None, None)
-        return BodyState(x + position[0], y + position[1], u + velocity[0], v + velocity[1], tx, ty)
+        shape = (x, y, u, v, tx, ty)
+        self._shape_cache = (key, shape)
+        return shape
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, dt: float | None = None) -> None:
@@ -244,7 +257,6 @@ class Simulation:
         hist = self._motion[-len(past) :]
         vel_hist = sum(wi * m[1] for wi, m in zip(w[:-1], hist, strict=True))
         pos_hist = sum(wi * m[0] for wi, m in zip(w[:-1], hist, strict=True))
-        iterate = _Relaxation(self.velocity.copy(), self.inputs.frequency * self.spec.body.length)
         lagged = None
         extra = np.zeros(2)
         # The position comes from a predicted velocity (quadratic extrapolation of the last three)
@@ -254,12 +266,16 @@ class Simulation:
         vel = [m[1] for m in hist]
         u_pred = 3 * vel[-1] - 3 * vel[-2] + vel[-3] if len(vel) >= 3 else vel[-1]
         position = (u_pred - pos_hist) / w[-1]
+        # The iteration starts from the prediction (the quarter lattice), or from the last velocity
+        # (the node lattice, whose numbers stay those it was measured with).
+        start = u_pred if self.flow.start_from_prediction else self.velocity
+        iterate = _Relaxation(start.copy(), self.inputs.frequency * self.spec.body.length)
         for _ in range(COUPLING_MAX_ITER):
             guess = iterate.value
             body = self.body_state(theta, position, guess, t)
             drag, slope = self.parasitic_drag(guess[0])
             dynamics = Dynamics(
-                self.mass, vel_hist, guess, drag, slope, extra, lagged, self.gait.lateral_recoil
+                self.mass, vel_hist, guess, drag, slope, extra, lagged, self.gait.lateral_recoil, u_pred
             )
             sol = self.flow.solve(body, t, dynamics)
             lagged = sol.lagged
