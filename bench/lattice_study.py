@@ -92,7 +92,9 @@ def towed(sigma: float, n: int, lattice: dict, a_star: float = 0.005) -> tuple[f
     return float(r["thrust"][seg].mean()) / lin.thrust - 1, lift / lift_lin - 1, wall
 
 
-def free(n: int, lattice: dict, a_star: float, cp: float = 0.0, spp: int | None = None) -> tuple[float, float, int]:
+def free(
+    n: int, lattice: dict, a_star: float, cp: float = 0.0, spp: int | None = None
+) -> tuple[float, float, int]:
     """(St, wall s, periods) of the free swimmer (tolerance 1e-5)."""
     num = {"panels": n, "steps_per_period": spp or 2 * n, "tolerance": 1e-5, **lattice}
     spec = Spec.model_validate({"gait": {"amplitude": a_star}, "drag": {"cp": cp}, "numerics": num})
@@ -126,7 +128,9 @@ def _towed_section() -> list[str]:
         "Towed wave swimmer, A* = 0.005 (and 0.001 at sigma = 15: see below), dt = T/(2N), 12 periods: "
         "error of the mean pressure thrust / of the lateral-force amplitude against linear theory.",
         "",
-        "| lattice | sigma, A* | " + " | ".join(f"N = {n}" for n in TOWED_N) + " | orders (thrust) | orders (lateral) |",
+        "| lattice | sigma, A* | "
+        + " | ".join(f"N = {n}" for n in TOWED_N)
+        + " | orders (thrust) | orders (lateral) |",
         "|---|---|" + "---|" * len(TOWED_N) + "---|---|",
     ]
     cases = [(5.0, 0.005), (2 * math.pi, 0.005), (15.0, 0.005), (15.0, 0.001)]
@@ -149,7 +153,9 @@ def _free_section() -> list[str]:
         f"p = {p:.5f}; St at A* = 0.2 against the first-order extrapolation 2 St(80) - St(40), and the order "
         "of the successive differences.",
         "",
-        "| lattice | case | " + " | ".join(f"N = {n}" for n in FREE_N) + " | reference | order of differences |",
+        "| lattice | case | "
+        + " | ".join(f"N = {n}" for n in FREE_N)
+        + " | reference | order of differences |",
         "|---|---|" + "---|" * len(FREE_N) + "---|---|",
     ]
     for name in ("node", "quarter"):
@@ -163,7 +169,11 @@ def _free_section() -> list[str]:
             ref = 2 * st[-1] - st[-2]
             cells = [f"{s:.5f} ({100 * (s / ref - 1):+.3f} %, {w:.1f} s)" for s, w, _ in rows]
             order = math.log2(abs((st[0] - st[1]) / (st[1] - st[2]))) if st[1] != st[2] else math.nan
-            out.append(f"| {name} | A* = 0.2, C_P = {cp:g}, St | " + " | ".join(cells) + f" | {ref:.5f} | {order:.2f} |")
+            out.append(
+                f"| {name} | A* = 0.2, C_P = {cp:g}, St | "
+                + " | ".join(cells)
+                + f" | {ref:.5f} | {order:.2f} |"
+            )
             print(out[-1], flush=True)
     return out
 
@@ -171,13 +181,15 @@ def _free_section() -> list[str]:
 def _default_section() -> list[str]:
     old = {"panels": 20, "steps_per_period": 40, "lattice": "node", "shedding": "segment"}
     specs = {
-        "previous default (node, 20 panels, T/40)": Spec.model_validate({"drag": {"cp": 0.01}, "numerics": old}),
+        "previous default (node, 20 panels, T/40)": Spec.model_validate(
+            {"drag": {"cp": 0.01}, "numerics": old}
+        ),
         "default (quarter, 20 elements, T/40)": Spec.model_validate({"drag": {"cp": 0.01}}),
     }
     out = [
         "",
-        "One default case to steady state (A* = 0.2, C_P = 0.01, M = 100 kg/m, tolerance 1e-3), in one process, "
-        "numba warm, the two measured alternately (5 each):",
+        "One default case to steady state (A* = 0.2, C_P = 0.01, M = 100 kg/m, tolerance 1e-3), "
+        "in one process, numba warm, the two measured alternately (5 each):",
         "",
         "| numerics | St | periods | wall time, median of 5 | runs |",
         "|---|---|---|---|---|",
@@ -196,7 +208,11 @@ def _default_section() -> list[str]:
         runs = ", ".join(f"{x:.2f}" for x in ts)
         out.append(f"| {label} | {r.St:.5f} | {r.periods} | {statistics.median(ts):.2f} s | {runs} |")
         print(out[-1], flush=True)
-    out += ["", "Time step at the default lattice (20 elements; C_P = 0.01, tolerance 1e-5): St against T/80.", ""]
+    out += [
+        "",
+        "Time step at the default lattice (20 elements; C_P = 0.01, tolerance 1e-5): St against T/80.",
+        "",
+    ]
     out += ["| steps per period | St | against T/80 |", "|---|---|---|"]
     sts = {spp: free(20, LATTICES["quarter"], 0.2, 0.01, spp)[0] for spp in (16, 20, 30, 40, 80)}
     for spp, s in sts.items():
@@ -206,9 +222,15 @@ def _default_section() -> list[str]:
 
 def make() -> list[str]:
     t0 = time.perf_counter()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
     cpu = next(
-        (ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("model name")),
+        (
+            ln.split(":", 1)[1].strip()
+            for ln in Path("/proc/cpuinfo").read_text().splitlines()
+            if ln.startswith("model name")
+        ),
         "?",
     )
     lines = [

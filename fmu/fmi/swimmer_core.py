@@ -21,7 +21,7 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from pydantic import ValidationError
@@ -128,7 +128,8 @@ PARAMETERS = {
     "towed_speed": ("motion", TowedMotion, "speed"),
 }
 MOTION_MODES = ("free", "towed")
-FIXED = (*PARAMETERS, "motion")
+LATTICES: tuple[str, ...] = get_args(Numerics.model_fields["lattice"].annotation)
+FIXED = (*PARAMETERS, "motion", "lattice")
 
 # Outputs are results, not schema fields: (unit, description). Instantaneous values are those of
 # the solution interpolated to the communication point; means are over the last beat period 1/f.
@@ -249,7 +250,8 @@ def _unit(info) -> str:
 
 def _spec_paths() -> dict[str, str]:
     """Spec path (as in validation messages) -> FMU variable name."""
-    return {f"{section}.{field}": name for name, (section, _m, field) in {**INPUTS, **PARAMETERS}.items()}
+    paths = {f"{section}.{field}": name for name, (section, _m, field) in {**INPUTS, **PARAMETERS}.items()}
+    return {**paths, "numerics.lattice": "lattice"}
 
 
 def _lagrange(t: np.ndarray, v: np.ndarray, at: float) -> float:
@@ -304,6 +306,7 @@ class SwimmerLogic:
             setattr(self, name, model.model_fields[field].default)
         self.wavelength = 0.0  # the schema's null: one body length
         self.motion = "free"
+        self.lattice = Numerics.model_fields["lattice"].default
         for name in OUTPUTS:
             setattr(self, name, 0.0)
         self.residual = 1.0  # not known yet
@@ -350,6 +353,17 @@ class SwimmerLogic:
                 description="motion mode: 'free' (self-propelled) or 'towed' at towed_speed",
             )
         )
+        out.append(
+            dict(
+                name="lattice",
+                kind="string",
+                causality="parameter",
+                unit=None,
+                min=None,
+                max=None,
+                description=Numerics.model_fields["lattice"].description,
+            )
+        )
         for name, (unit, desc) in OUTPUTS.items():
             out.append(
                 dict(
@@ -392,6 +406,7 @@ class SwimmerLogic:
                 data.setdefault(section, {})[field] = getattr(self, name)
         if data["gait"]["wavelength"] == 0.0:
             data["gait"]["wavelength"] = None
+        data["numerics"]["lattice"] = self.lattice
         data["motion"] = {"type": self.motion}
         if self.motion == "towed":
             data["motion"]["speed"] = self.towed_speed
@@ -402,6 +417,11 @@ class SwimmerLogic:
         self.sim = None
         if self.motion not in MOTION_MODES:
             self.fail(f"invalid parameter: motion = {self.motion!r}: allowed values are 'free' and 'towed'")
+        if self.lattice not in LATTICES:
+            self.fail(
+                f"invalid parameter: lattice = {self.lattice!r}: allowed values are "
+                + " and ".join(repr(v) for v in LATTICES)
+            )
         try:
             self.sim = Simulation(self.spec(), frequency_ramp_periods=FREQUENCY_RAMP_PERIODS)
         except ValidationError as exc:

@@ -11,20 +11,21 @@ point vortices spaced U dt instead (any shed fraction, any dt), or a continuous 
 converged at half order; with the near wake on the lattice but the far wake at the sheet's own
 centres, at first order (the far wake's dipole is then off by h/4 per element, O(h) in all).
 
-Wake. The sheet leaves the trailing edge along its tangent at the relative tangential speed q of
-the fluid there; lam(t) = int q dt is the sheet length shed so far and G(t) the bound circulation
-(the shed circulation is G(0) - G(t), by Kelvin). The wake's dynamics is Lagrangian: the sheet shed
+Wake. The sheet leaves the trailing edge along its tangent at the relative tangential speed q of the
+fluid there; lam(t) = int q dt is the sheet length shed so far and G(t) the bound circulation (the
+shed circulation is G(0) - G(t), by Kelvin). The wake's dynamics is Lagrangian: the sheet shed
 during a step becomes one free point vortex (its circulation, released at the middle of that sheet
 along the edge's tangent), convected by the flow, frozen beyond ``wake_cutoff`` (wake.py). What the
 body sees of the active (unfrozen) wake is its lattice view: elements of length h counted from the
-edge along the shed sheet; element m holds the sheet shed while lam ran over [lam - (m + 1) h,
-lam - m h], W_m = G(lam - (m + 1) h) - G(lam - m h) (G interpolated in lam through the history,
-cubic), lumped at its quarter point, located on the wake's own chain (the edge, then the free
-vortices by the sheet length at which each was shed, interpolated linearly). The frozen wake is seen
-as it is (its vortices, their multipole summaries). Measured: a lattice view that stops a few
-elements behind the edge (the far wake then seen as its own vortices, at their centres or a quarter
-element ahead) leaves first order, or worse where the wake's wavelength is a few elements; over the
-whole active wake, second order.
+edge along the shed sheet; element m holds the sheet shed while lam ran over [lam - (m + 1) h, lam -
+m h], W_m = G(lam - (m + 1) h) - G(lam - m h) (G interpolated in lam through the history, cubic),
+lumped at its quarter point, located on the wake's own chain (the edge, then the free vortices by
+the sheet length at which each was shed, interpolated linearly), with the exact kernel outside a
+solid-body core of h/4 that only a wake coming back onto the body enters
+(quarter_solve.CORE_FRACTION). The frozen wake is seen as it is (its vortices, their multipole
+summaries). Measured: a lattice view that stops a few elements behind the edge (the far wake then
+seen as its own vortices, at their centres or a quarter element ahead) leaves first order, or worse
+where the wake's wavelength is a few elements; over the whole active wake, second order.
 
 Forces (quarter_solve.py). The vortex impulse's rate, F = -d/dt rho sum Gamma (y, -x) over the bound
 vortices, the wake's lattice view and the frozen wake (backward differences as panel.py's, plus the
@@ -46,19 +47,16 @@ its wake is where the discrete Bernoulli integral and the impulse part).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .panel import BACKWARD_ORDER, WAKE_ORDER, BodyState, Dynamics, FlowSolution, backward_weights
+from .quarter_solve import View, _Step, solve
 from .vortex import add_induced_velocity, influence
 from .wake import Steps, Wake
 
-if TYPE_CHECKING:
-    from .quarter_solve import _Step
-
 HISTORY_POINTS = 4  # the bound circulation history is interpolated in lam through this many points
+MAX_VIEW_ELEMENTS = 1e6  # a lattice view longer than this many elements means the state went wrong
 
 
 def quarter_stations(panels: int) -> tuple[float, ...]:
@@ -66,20 +64,6 @@ def quarter_stations(panels: int) -> tuple[float, ...]:
     element its quarter point (a vortex) and its three-quarter point (collocation), then the tail."""
     inner = [(j + f) / panels for j in range(panels) for f in (0.25, 0.75)]
     return (0.0, *inner, 1.0)
-
-
-@dataclass
-class _View:
-    """The lattice view of the active wake for one solve: per element its strength as ``const + coef
-    * G_now`` (G_now the bound circulation being solved for) and its quarter point; the shed sheet's
-    length lam at this solve and the sheet shed during the step (q dt, m)."""
-
-    w_const: np.ndarray
-    w_coef: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    lam: float
-    shed_length: float
 
 
 class QuarterFlow:
@@ -234,8 +218,6 @@ class QuarterFlow:
 
     def solve(self, body: BodyState, t: float, dynamics: Dynamics | None = None) -> FlowSolution:
         """Flow at time t for the body state given (quarter_solve.py). Changes no state."""
-        from .quarter_solve import solve
-
         return solve(self, body, t, dynamics)
 
     def commit(self, body: BodyState, sol: FlowSolution) -> None:
@@ -287,17 +269,23 @@ class QuarterFlow:
 
         return history_at(np.append(self._lam, lam_now), self._G, np.ascontiguousarray(lam), HISTORY_POINTS)
 
-    def wake_view(self, body: BodyState, dt: float) -> _View:
+    def wake_view(self, body: BodyState, dt: float) -> View:
         """The lattice view of the active wake for a step of dt ending at the body state given, with
         the sheet shed during the step (module docstring)."""
         tx, ty = body.tx[-1], body.ty[-1]  # type: ignore[index]
         q = (self._u_tail[0] - body.u[-1]) * tx + (self._u_tail[1] - body.v[-1]) * ty
-        q = max(q, 0.0)  # the sheet never goes upstream onto the body
+        # The sheet never goes upstream onto the body, and always off it: the floor (a thousandth of an
+        # element a step) only keeps the shed lengths increasing where the edge sees no outflow (a
+        # tethered swimmer's), so that the history stays a function of lam.
+        q = max(q, 1e-3 * self.h / dt)
         lam = float(self._lam[-1] + q * dt)
         w = self.wake
         a = w.free
         oldest = float(self._shed_from[a.start]) if a.stop > a.start else float(self._lam[-1])
-        m = max(int(math.ceil((lam - oldest) / self.h - 1e-9)), 1) if lam > oldest else 0
+        span = (lam - oldest) / self.h
+        if not span < MAX_VIEW_ELEMENTS:  # NaN included: a state gone wrong, reported by the runner
+            raise FloatingPointError(f"the wake's lattice view would have {span:.3g} elements")
+        m = max(int(math.ceil(span - 1e-9)), 1) if lam > oldest else 0
         edges = np.maximum(lam - self.h * np.arange(m + 1), oldest)
         const, coef = self.bound_circulation_at(edges, lam)
         quarter = edges[:-1] - 0.25 * (edges[:-1] - edges[1:])  # where each element is lumped
@@ -305,7 +293,7 @@ class QuarterFlow:
         chain = np.append(self._shed_mid[a], lam)
         cx = np.append(w.x[a], body.x[-1])
         cy = np.append(w.y[a], body.y[-1])
-        return _View(
+        return View(
             w_const=const[1:] - const[:-1],
             w_coef=coef[1:] - coef[:-1],
             x=np.interp(quarter, chain, cx),

@@ -41,16 +41,55 @@ from its own solution.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from .panel import BACKWARD_ORDER, BodyState, Dynamics, FlowSolution
 from .quarter_kernels import Coupling, Iterate, StepArrays, iterate
-from .vortex import add_induced_velocity, influence
+from .vortex import add_capped_velocity, influence
+from .wake import Wake
 
-if TYPE_CHECKING:
-    from .quarter import QuarterFlow, _View
+# The wake's lattice view acts on the lattice's points with the exact kernel outside a radius of
+# CORE_FRACTION elements of each of its vortices and a solid-body core inside (vortex.add_capped_velocity).
+# A wake leaving the edge keeps its vortices at least half an element from every lattice point (the
+# first is a quarter element past the edge, the last collocation point a quarter element before it),
+# so the core changes nothing there (measured: 5e-12 in St on a default run, from its first step);
+# it bounds the velocity of a wake that comes back onto the body, as a tethered swimmer's does (with
+# the exact kernel, at 10 elements and T/16, a wake vortex met a collocation point after 16 periods
+# and the circulations blew up).
+CORE_FRACTION = 0.25
+
+
+class QuarterFlow(Protocol):
+    """What a solve reads of quarter.QuarterFlow (declared here: quarter.py imports this module)."""
+
+    rho: float
+    h: float
+    wake: Wake
+    history: list[FlowSolution]
+    step_cache: _Step | None
+
+    @property
+    def committed_bound_circulation(self) -> float: ...
+
+    def wake_view(self, body: BodyState, dt: float) -> View: ...
+
+    def backward(self, past: list[FlowSolution], t: float) -> np.ndarray: ...
+
+
+@dataclass
+class View:
+    """The lattice view of the active wake for one solve: per element its strength as ``const + coef
+    * G_now`` (G_now the bound circulation being solved for) and its quarter point; the shed sheet's
+    length lam at this solve and the sheet shed during the step (q dt, m)."""
+
+    w_const: np.ndarray
+    w_coef: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    lam: float
+    shed_length: float
 
 
 @dataclass
@@ -115,16 +154,17 @@ def _lattice(body: BodyState, gu: float, gv: float) -> _Lattice:
     )  # fmt: skip
 
 
-def _onset(flow: QuarterFlow, lat: _Lattice, view: _View) -> _Onset:
+def _onset(flow: QuarterFlow, lat: _Lattice, view: View) -> _Onset:
     """The frozen wake and the active wake's lattice view (exact kernel) at the lattice's points."""
     px, py = np.concatenate((lat.cx, lat.xv)), np.concatenate((lat.cy, lat.yv))
     N, w = lat.xv.shape[0], flow.wake
     u, v = np.zeros(2 * N), np.zeros(2 * N)
     w.add_frozen_velocity(px, py, u, v)
-    add_induced_velocity(px, py, view.x, view.y, view.w_const, 0.0, u, v)
+    r2 = (CORE_FRACTION * flow.h) ** 2
+    add_capped_velocity(px, py, view.x, view.y, view.w_const, r2, u, v)
     uk, vk = np.zeros(2 * N), np.zeros(2 * N)
     young = view.w_coef != 0.0  # only the youngest elements depend on G_now
-    add_induced_velocity(px, py, view.x[young], view.y[young], view.w_coef[young], 0.0, uk, vk)
+    add_capped_velocity(px, py, view.x[young], view.y[young], view.w_coef[young], r2, uk, vk)
     return _Onset(u, v, uk, vk)
 
 
@@ -137,7 +177,7 @@ class _Step:
     t: float
     key: bytes
     lat: _Lattice
-    view: _View
+    view: View
     arrays: StepArrays
 
 

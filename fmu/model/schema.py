@@ -256,7 +256,7 @@ class Numerics(_Model):
         "(same result fields, in milliseconds)",
     )
     lattice: Literal["quarter", "node"] = Field(
-        "node",
+        "quarter",
         description="body lattice: quarter (lumped vortices at the quarter points of N equal elements, "
         "collocation at their three-quarter points, the wake continuing the lattice: second order in 1/N) "
         "or node (the previous default: doublet panels as node vortices, midpoint collocation, shedding "

@@ -28,6 +28,21 @@ def add_induced_velocity(tx, ty, sx, sy, sg, delta2, out_u, out_v):  # pragma: n
     process and for every memory layout; the innermost loop runs over a block of targets and
     vectorises without reordering a sum (see the module docstring).
     """
+    _add_velocity(tx, ty, sx, sy, sg, (delta2, 0.0), out_u, out_v)
+
+
+@kernel
+def add_capped_velocity(tx, ty, sx, sy, sg, r2min, out_u, out_v):  # pragma: no cover - jitted
+    """As :func:`add_induced_velocity` with the exact kernel outside a radius sqrt(r2min) of each
+    source and a solid-body (Rankine) core inside it: |z - z_s|^2 in the denominator replaced by
+    max(|z - z_s|^2, r2min). The same bits as the exact kernel for every target outside the cores."""
+    _add_velocity(tx, ty, sx, sy, sg, (0.0, r2min), out_u, out_v)
+
+
+@kernel
+def _add_velocity(tx, ty, sx, sy, sg, core, out_u, out_v):  # pragma: no cover - jitted
+    """The sums of the two kernels above; core = (delta^2, r2min), denominator max(r^2, r2min) + delta^2."""
+    delta2, r2min = core
     nt = tx.shape[0]
     ns = sx.shape[0]
     u = np.empty(min(TARGET_BLOCK, nt))
@@ -47,7 +62,7 @@ def add_induced_velocity(tx, ty, sx, sy, sg, delta2, out_u, out_v):  # pragma: n
             for i in range(m):
                 dx = bx[i] - xj
                 dy = by[i] - yj
-                w = gj / (dx * dx + dy * dy + delta2)
+                w = gj / (max(dx * dx + dy * dy, r2min) + delta2)
                 bu[i] = bu[i] - w * dy
                 bv[i] = bv[i] + w * dx
         ou = out_u[i0 : i0 + TARGET_BLOCK]

@@ -36,7 +36,9 @@ Files, by the extension of the path (:func:`format_of`):
   ``power``; group ``wake``: the last wake snapshot, datasets ``x``, ``y`` [m] and ``gamma``
   [m^2/s] (every shed vortex, oldest first, counter-clockwise positive), attributes ``t`` [s] and
   ``frozen`` (how many of the oldest vortices are frozen, beyond the wake cutoff); group ``body``:
-  datasets ``x``, ``y`` [m] of the spine nodes at that instant.
+  datasets ``x``, ``y`` [m] of the lattice's stations on the spine at that instant, head to tail:
+  the N + 1 panel nodes on the node lattice; the head, each element's quarter point (its vortex)
+  and three-quarter point (its collocation point), and the tail (2 N + 2) on the quarter lattice.
 """
 
 from __future__ import annotations
@@ -96,7 +98,7 @@ def series_from_simulation(sim: Any) -> dict[str, np.ndarray]:
 
 def wake_snapshot(sim: Any) -> dict[str, Any]:
     """The last wake and body of a Simulation: {"t": s, "frozen": count, "x", "y": m, "gamma": m^2/s
-    (every vortex, oldest first), "body_x", "body_y": m (spine nodes)}."""
+    (every vortex, oldest first), "body_x", "body_y": m (the lattice's stations on the spine)}."""
     w = sim.flow.wake
     body = sim.flow.body
     return {

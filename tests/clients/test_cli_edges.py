@@ -228,9 +228,12 @@ def test_plain_simulate_output_shows_units():
 # -- a tethered swimmer ------------------------------------------------------------------------------
 def test_a_tethered_swimmer_is_reported_as_a_mean_thrust_not_as_stationary_noise():
     # Towed at 0 m/s with the default tolerance: the statistical judgement stops it after 40 periods
-    # (its thrust scatters by about 1 % from period to period). The runner's words would be
-    # "stationary but noisy: the mean of the last 20 periods, 25.55, ..." with no quantity named.
-    rc, out, _ = cli("simulate", "--towed-speed", "0", *PANEL[:4], "--max-periods", "100", "--json")
+    # (its mean thrust, 21.94 N/m, has a standard error of 6.6 % over the last 20). The runner's words
+    # would be "stationary but noisy: the mean of the last 20 periods, ..." with no quantity named.
+    # At the default 20 elements and T/40 (2 s): with 10 elements and T/16, the quarter lattice's wake,
+    # which stays near a tethered body, came back onto it and the run failed after 21 periods
+    # ("non-finite flow solution"); the node lattice ran there.
+    rc, out, _ = cli("simulate", "--towed-speed", "0", "--max-periods", "100", "--json")
     doc = json.loads(out)
     assert rc == 1 and not doc["converged"] and doc["U"] == 0 and doc["St"] is None
     assert doc["failure"].startswith("tethered: the mean thrust") and "N/m" in doc["failure"]

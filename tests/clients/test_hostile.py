@@ -244,8 +244,13 @@ valid_docs = st.fixed_dictionaries(
 
 
 def relative_violation(doc: dict) -> str | None:
-    """The documented two-field bounds (A*, spine slope, heave/chord) of Spec._relative_bounds."""
+    """The documented two-field bounds (A*, spine slope, heave/chord) of Spec._relative_bounds, and
+    Numerics' one rule between two fields: point shedding is the node lattice's."""
     default = Spec()  # for the fields the document leaves out
+    numerics = doc.get("numerics", {})
+    lattice = numerics.get("lattice", default.numerics.lattice)
+    if numerics.get("shedding", default.numerics.shedding) == "point" and lattice == "quarter":
+        return "shedding"
     L = doc.get("body", {}).get("length", default.body.length)
     gait = doc.get("gait", {})
     if gait.get("type", "wave") == "wave":
@@ -287,8 +292,12 @@ def test_values_inside_the_field_bounds_are_accepted_unless_a_relative_bound_rej
         assert expected in (None, "edge"), doc
         return
     assert expected is not None, format_validation_error(answer)
-    assert all(e["loc"] == () for e in answer.errors()), answer.errors()
     msg = format_validation_error(answer)
+    if expected == "shedding":
+        assert [e["loc"] for e in answer.errors()] == [("numerics",)], answer.errors()
+        assert "numerics.shedding" in msg and "numerics.lattice" in msg, msg
+        return
+    assert all(e["loc"] == () for e in answer.errors()), answer.errors()
     assert "amplitude" in msg or "heave" in msg, msg
 
 

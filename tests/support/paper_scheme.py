@@ -58,7 +58,9 @@ def main() -> None:
     args = ap.parse_args()
     doc = compute()
     if args.record:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+        )
         RECORD.write_text(json.dumps({"recorded_at": commit.stdout.strip(), **doc}, indent=1) + "\n")
         print(f"wrote {RECORD}")
     print(json.dumps(doc, indent=1))

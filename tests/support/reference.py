@@ -114,11 +114,15 @@ CASES: dict[str, tuple[str, dict, dict]] = {
 
 
 def _spec(doc: dict, max_periods: int | None = None):
+    """The case's spec, on the node lattice (the lattice the set was recorded with: it stays selectable
+    by name, and its numbers are what this set keeps; the quarter lattice has its own tests)."""
     from flexswim.fmu.model.schema import Spec
 
     doc = json.loads(json.dumps(doc))
     if max_periods is not None:
         doc.setdefault("numerics", {})["max_periods"] = max_periods
+    if doc.get("numerics", {}).get("method") != "linear":
+        doc.setdefault("numerics", {}).setdefault("lattice", "node")
     return Spec.model_validate(doc)
 
 
@@ -191,7 +195,7 @@ def _fmu(doc: dict, extra: dict) -> dict:
             str(path),
             stop_time=4.0,
             output_interval=0.1,
-            start_values=SMALL,
+            start_values={**SMALL, "lattice": "node"},
             input=signals,
             output=["thrust", "lateral_force", "U", "V", "x", "y", "U_mean", "thrust_mean", "St", "residual"],
         )

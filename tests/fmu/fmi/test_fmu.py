@@ -125,8 +125,9 @@ def test_model_description_validates_and_comes_from_the_schema(fmu_path):
     assert {n for n, v in var.items() if v.causality == "output"} == set(OUTPUTS)
     assert {n for n, v in var.items() if v.causality == "parameter"} == {
         "length", "mass", "density", "viscosity", "epsilon", "wavelength", "panels",
-        "steps_per_period", "motion", "towed_speed",
+        "steps_per_period", "motion", "towed_speed", "lattice",
     }  # fmt: skip
+    assert var["lattice"].start == "quarter" and var["lattice"].type == "String"
     from flexswim.fmu.model.schema import Body, Fluid, WaveGait
 
     assert var["amplitude"].unit == "m" and float(var["amplitude"].start) == WaveGait().amplitude

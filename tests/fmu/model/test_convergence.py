@@ -45,11 +45,13 @@ def observed_order(f1, f2, f3):
 
 
 def test_plate_lift_converges_at_second_order_in_dt():
-    """Heaving plate (k = 1, N = 20): the lift amplitude at dt = T/20, T/40, T/80 converges with an
-    observed order near 2 (first-order shedding would give 1)."""
+    """Heaving plate on the node lattice (k = 1, N = 20): the lift amplitude at dt = T/20, T/40, T/80
+    converges with an observed order near 2 (first-order shedding would give 1). The quarter
+    lattice's time-step error is three orders smaller: test_quarter.py."""
     amps = []
     for spp in (20, 40, 80):
-        sim = run_periods(plate_spec(1.0, heave=0.05, panels=20, spp=spp, vortex_core=0.02), 8)
+        spec = plate_spec(1.0, heave=0.05, panels=20, spp=spp, vortex_core=0.02, lattice="node")
+        sim = run_periods(spec, 8)
         amps.append(abs(harmonic(sim, "lateral_force")))
     order = observed_order(*amps)
     assert 1.7 < order < 3.0, (amps, order)
@@ -58,14 +60,16 @@ def test_plate_lift_converges_at_second_order_in_dt():
 @pytest.mark.slow
 def test_swimmer_thrust_in_the_linear_limit_converges_at_second_order_in_dt():
     """Towed wave swimmer in the linear limit (A* = 0.02, U = 0.4 m/s, slip 0.4: the thrust does
-    not nearly cancel), 12 periods, T/20 .. T/160. The observed order of the finest three is near
-    2 (measured 1.90) and the default T/40 is within 0.5 % of the order-2 Richardson extrapolation
-    from T/80 and T/160 (measured 0.16 %; fastmath spread 1e-11)."""
+    not nearly cancel), 12 periods, T/20 .. T/160, the default (quarter) lattice. The observed order
+    of the finest three is at least 2 (measured 3.16: 0.120729, 0.122010, 0.122089, 0.122097 N/m; the
+    node lattice's was 1.90) and the default T/40 is within 0.5 % of the order-2 Richardson
+    extrapolation from T/80 and T/160 (measured 0.07 %; node lattice 0.16 %; fastmath spread 1e-11).
+    The upper bound on the order only catches differences that stopped shrinking regularly."""
     f = [towed_thrust(n, periods=12, speed=0.4, amplitude=0.02) for n in (20, 40, 80, 160)]
     order = observed_order(*f[1:])
     extrapolated = f[3] + (f[3] - f[2]) / 3.0
     error = abs(f[1] - extrapolated) / abs(extrapolated)
-    assert 1.5 < order < 3.0, (f, order)
+    assert 1.8 < order < 4.5, (f, order)
     assert error < 0.005, (f, error)
 
 

@@ -2,7 +2,11 @@
 independent solver: linearised potential flow over the waving plate, Chebyshev modes, Theodorsen's
 wake closure) as the amplitude goes to zero and the resolution grows.
 
-The panel method converges at first order in 1/N (N panels, T/2N per step): its error halves from
+These tests hold the node lattice (numerics.lattice = "node", the default before 0.3.0 and the
+paper's arrangement); the quarter lattice, the default, converges at second order to the same
+theory: tests/fmu/model/test_quarter.py.
+
+The node lattice converges at first order in 1/N (N panels, T/2N per step): its error halves from
 N = 40 to N = 80, so the first-order Richardson extrapolation 2 X(80) - X(40) is the converged value
 these tests compare with linear theory. These are clean, non-chaotic quantities (A* <= 0.01, a planar
 wake that does not roll up), so their machine-to-machine spread is far below the bounds.
@@ -31,7 +35,7 @@ def towed(sigma: float, **numerics) -> Spec:
         {
             "gait": {"amplitude": TOWED_AMPLITUDE},
             "motion": {"type": "towed", "speed": 2 * math.pi / sigma},
-            "numerics": numerics,
+            "numerics": {"lattice": "node", **numerics},
         }
     )
 
@@ -72,7 +76,8 @@ def test_free_swimmer_small_amplitude_limit_is_linear_theory_p():
     a = 0.01
     sts = []
     for panels in (40, 80):
-        spec = {"gait": {"amplitude": a}, "numerics": {"panels": panels, "steps_per_period": 2 * panels}}
+        numerics = {"panels": panels, "steps_per_period": 2 * panels, "lattice": "node"}
+        spec = {"gait": {"amplitude": a}, "numerics": numerics}
         r = run(Spec.model_validate(spec))
         assert r.converged, r.failure
         sts.append(r.St / a)

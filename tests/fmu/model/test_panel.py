@@ -1,4 +1,5 @@
-"""The panel method against exact theory and its own invariants, for both shedding schemes.
+"""The node lattice (numerics.lattice = "node", the paper's arrangement) against exact theory and its
+own invariants, for both of its shedding schemes; the quarter lattice, the default: test_quarter.py.
 
 Exact references: Kelvin's theorem, the added mass of a flat plate, Wagner's function (exact, from
 its Laplace integral; R. T. Jones's fit is within 1.1 % of it), Theodorsen's lift, Garrick's thrust.
@@ -24,7 +25,13 @@ from flexswim.fmu.model.theory import (
     wagner_jones,
 )
 from flexswim.fmu.model.vortex import segment_velocity
-from support.physics import RHO, harmonic, last_period, plate_spec, run_periods
+from support import physics
+from support.physics import RHO, harmonic, last_period, run_periods
+
+
+def plate_spec(*args, **kwargs) -> Spec:
+    """support.physics.plate_spec on the node lattice."""
+    return physics.plate_spec(*args, **{"lattice": "node", **kwargs})
 
 
 @pytest.mark.parametrize("shedding", ["segment", "point"])
@@ -34,7 +41,7 @@ def test_kelvin_total_circulation_is_zero_every_step(shedding):
         Spec.model_validate(
             {
                 "motion": {"type": "towed", "speed": 0.7},
-                "numerics": {"wake_cutoff": 2.0, "shedding": shedding},
+                "numerics": {"wake_cutoff": 2.0, "shedding": shedding, "lattice": "node"},
             }
         ),
         plate_spec(1.0, heave=0.05, pitch=5.0, panels=20, spp=40, shedding=shedding),
@@ -229,7 +236,12 @@ def test_suction_of_a_waving_swimmer_converges_to_linear_theory():
             {
                 "gait": {"amplitude": 0.005},
                 "motion": {"type": "towed", "speed": 0.4},
-                "numerics": {"panels": n, "steps_per_period": 2 * n, "leading_edge_suction": True},
+                "numerics": {
+                    "panels": n,
+                    "steps_per_period": 2 * n,
+                    "leading_edge_suction": True,
+                    "lattice": "node",
+                },
             }
         )
         exact = linear.swimmer_forces(spec, 0.4)[0].suction
@@ -279,7 +291,9 @@ def test_impulse_normal_force_equals_pressure_force_on_a_plate():
 
 
 def _across_head_tangent(panels):
-    spec = Spec.model_validate({"motion": {"type": "towed", "speed": 0.7}, "numerics": {"panels": panels}})
+    spec = Spec.model_validate(
+        {"motion": {"type": "towed", "speed": 0.7}, "numerics": {"panels": panels, "lattice": "node"}}
+    )
     sim = run_periods(spec, 3)
     r = sim.records()
     n = spec.numerics.steps_per_period

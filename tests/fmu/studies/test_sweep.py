@@ -218,11 +218,12 @@ def test_a_partial_spec_merges_into_every_preset_case():
     """`sweep PRESET --spec FILE` semantics: the partial spec's fields replace each case's, the rest of
     each case is kept; a bad value is a ValidationError naming the field."""
     base = presets.preset_cases("paper", quick=True)
-    merged = presets.merge_spec(base, {"numerics": {"shedding": "point", "panels": 12}})
+    merged = presets.merge_spec(base, {"numerics": {"lattice": "node", "shedding": "point", "panels": 12}})
     assert len(merged) == len(base)
     for (study, spec), (study0, spec0) in zip(merged, base, strict=True):
         assert study == study0
-        assert spec.numerics.shedding == "point" and spec.numerics.panels == 12
+        assert spec.numerics.lattice == "node" and spec.numerics.shedding == "point"
+        assert spec.numerics.panels == 12
         assert spec.gait == spec0.gait and spec.drag == spec0.drag and spec.body == spec0.body
         assert spec.numerics.tolerance == spec0.numerics.tolerance
     with pytest.raises(ValidationError, match="numerics.panels"):

@@ -83,7 +83,8 @@ def test_every_column_has_its_unit_in_both_files(both):
         assert (
             wake.attrs["t"] == pytest.approx(f["t"][-1]) and 0 <= wake.attrs["frozen"] <= wake["x"].shape[0]
         )
-        assert wake["gamma"].attrs["unit"] == "m2/s" and f["body"]["x"].shape == (11,)  # 10 panels
+        # 10 elements: the head, the 1/4 and 3/4 points of each element, the tail
+        assert wake["gamma"].attrs["unit"] == "m2/s" and f["body"]["x"].shape == (22,)
 
 
 def test_the_deformation_power_agrees_with_linear_theory_and_exceeds_the_thrust_power():
