@@ -9,8 +9,9 @@ against an exact reference, with dt = T / (2N) (the time step scaled with the el
 
 - heaving plate, h0/b = 0.005 (the linear limit), k = 0.5, 1, 2, 8 periods, suction on: the lift
   amplitude against Theodorsen, the mean thrust against Garrick;
-- towed wave swimmer, A* = 0.005, sigma = omega L / U = 5, 2 pi, 15, 12 periods: the mean pressure
-  thrust and the lateral-force amplitude against linear theory (fmu/model/linear.py);
+- towed wave swimmer, A* = 0.001, sigma = omega L / U = 5, 2 pi, 15 (and A* = 0.005 at 2 pi), 12
+  periods: the mean pressure thrust and the lateral-force amplitude against linear theory
+  (fmu/model/linear.py);
 - free swimmer, no drag: St/A* at A* = 0.01 against linear theory's p; St at A* = 0.2 (C_P = 0,
   0.01, 0.1) against the Richardson extrapolation of the two finest lattices (first order: 2 F(80)
   - F(40));
@@ -73,13 +74,16 @@ def plate(k: float, n: int, lattice: dict) -> tuple[float, float, float]:
     return abs(harmonic(sim, "lateral_force")) / abs(exact) - 1, thrust, wall
 
 
-def towed(sigma: float, n: int, lattice: dict, a_star: float = 0.005) -> tuple[float, float, float]:
-    """(pressure thrust error, lateral-force amplitude error, wall s) of the towed wave swimmer."""
+def towed(sigma: float, n: int, lattice: dict, a_star: float = 0.001) -> tuple[float, float, float]:
+    """(pressure thrust error, lateral-force amplitude error, wall s) of the towed wave swimmer; no
+    far-wake freeze and a vortex core of 0.005 L, as in tests/fmu/model/test_quarter.py (the core at
+    least the wake's vortex spacing U dt: the blob overlap condition)."""
     U = 2 * math.pi / sigma
     doc = {"gait": {"amplitude": a_star}, "motion": {"type": "towed", "speed": U}}
     lin = linear_result(Spec.model_validate({**doc, "numerics": {"method": "linear"}}))
     spp, periods = 2 * n, 12
-    spec = Spec.model_validate({**doc, "numerics": {"panels": n, "steps_per_period": spp, **lattice}})
+    num = {"panels": n, "steps_per_period": spp, "wake_cutoff": 1000.0, "vortex_core": 0.005, **lattice}
+    spec = Spec.model_validate({**doc, "numerics": num})
     t = time.perf_counter()
     sim = Simulation(spec)
     for _ in range(periods * spp):
@@ -125,15 +129,18 @@ def _plate_section() -> list[str]:
 def _towed_section() -> list[str]:
     out = [
         "",
-        "Towed wave swimmer, A* = 0.005 (and 0.001 at sigma = 15: see below), dt = T/(2N), 12 periods: "
-        "error of the mean pressure thrust / of the lateral-force amplitude against linear theory.",
+        "Towed wave swimmer, A* = 0.001 (and 0.005 at sigma = 2 pi), dt = T/(2N), 12 periods, no far-wake "
+        "freeze, vortex core 0.005 L: error of the mean pressure thrust / of the lateral-force amplitude "
+        "against linear theory. At A* = 0.005 the errors also hold the forces' finite-amplitude departure "
+        "from linear theory (independent of N, growing as A*^2: test_quarter.py), a floor below which "
+        "they stop shrinking.",
         "",
         "| lattice | sigma, A* | "
         + " | ".join(f"N = {n}" for n in TOWED_N)
         + " | orders (thrust) | orders (lateral) |",
         "|---|---|" + "---|" * len(TOWED_N) + "---|---|",
     ]
-    cases = [(5.0, 0.005), (2 * math.pi, 0.005), (15.0, 0.005), (15.0, 0.001)]
+    cases = [(5.0, 0.001), (2 * math.pi, 0.001), (15.0, 0.001), (2 * math.pi, 0.005)]
     for name in ("node", "quarter"):
         for sigma, a_star in cases:
             rows = [towed(sigma, n, LATTICES[name], a_star) for n in TOWED_N]
