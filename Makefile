@@ -30,6 +30,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/run.py --out docs/BENCHMARKS.md
 	$(BIN)/python bench/fmu_steps.py --update docs/BENCHMARKS.md
 	$(BIN)/python bench/lattice_study.py --update docs/BENCHMARKS.md
+	$(BIN)/python bench/fastmath_cost.py --update docs/BENCHMARKS.md
 
 # The paper's three studies with the default model, with the paper's own scheme (without and with
 # the leading-edge suction) and with linear theory, then the comparison in docs/REPRODUCTION.md (cases are cached under results/*/cache).
