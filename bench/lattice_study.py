@@ -96,15 +96,22 @@ def towed(sigma: float, n: int, lattice: dict, a_star: float = 0.001) -> tuple[f
     return float(r["thrust"][seg].mean()) / lin.thrust - 1, lift / lift_lin - 1, wall
 
 
+NOISY = " (n)"  # marks a St that is the mean of a stationary but noisy run (see the table's note)
+
+
 def free(
     n: int, lattice: dict, a_star: float, cp: float = 0.0, spp: int | None = None
-) -> tuple[float, float, int]:
-    """(St, wall s, periods) of the free swimmer (tolerance 1e-5)."""
+) -> tuple[float, float, str]:
+    """(St, wall s, mark) of the free swimmer (tolerance 1e-5). A run judged stationary but noisy
+    at that tolerance gives the mean of its last 20 periods, marked NOISY; any other failure stops
+    the study."""
     num = {"panels": n, "steps_per_period": spp or 2 * n, "tolerance": 1e-5, **lattice}
     spec = Spec.model_validate({"gait": {"amplitude": a_star}, "drag": {"cp": cp}, "numerics": num})
     r = run(spec)
-    assert r.converged, r.failure
-    return float(r.St), float(r.wall_time), int(r.periods)
+    noisy = not r.converged and r.St is not None and "stationary but noisy" in (r.failure or "")
+    if not (r.converged or noisy):
+        raise RuntimeError(f"free swimmer N = {n}, A* = {a_star}, C_P = {cp}: {r.failure}")
+    return float(r.St), float(r.wall_time), NOISY if noisy else ""
 
 
 def _plate_section() -> list[str]:
@@ -167,14 +174,14 @@ def _free_section() -> list[str]:
     ]
     for name in ("node", "quarter"):
         rows = [free(n, LATTICES[name], 0.01) for n in FREE_N]
-        cells = [f"{s / 0.01:.5f} ({100 * (s / 0.01 / p - 1):+.3f} %, {w:.1f} s)" for s, w, _ in rows]
+        cells = [f"{s / 0.01:.5f}{m} ({100 * (s / 0.01 / p - 1):+.3f} %, {w:.1f} s)" for s, w, m in rows]
         out.append(f"| {name} | A* = 0.01, St/A* | " + " | ".join(cells) + f" | p = {p:.5f} | |")
         print(out[-1], flush=True)
         for cp in (0.0, 0.01, 0.1):
             rows = [free(n, LATTICES[name], 0.2, cp) for n in FREE_N]
             st = [s for s, _, _ in rows]
             ref = 2 * st[-1] - st[-2]
-            cells = [f"{s:.5f} ({100 * (s / ref - 1):+.3f} %, {w:.1f} s)" for s, w, _ in rows]
+            cells = [f"{s:.5f}{m} ({100 * (s / ref - 1):+.3f} %, {w:.1f} s)" for s, w, m in rows]
             order = math.log2(abs((st[0] - st[1]) / (st[1] - st[2]))) if st[1] != st[2] else math.nan
             out.append(
                 f"| {name} | A* = 0.2, C_P = {cp:g}, St | "
@@ -182,6 +189,11 @@ def _free_section() -> list[str]:
                 + f" | {ref:.5f} | {order:.2f} |"
             )
             print(out[-1], flush=True)
+    out += [
+        "",
+        f"{NOISY.strip()}: stationary but noisy at the tolerance 1e-5 (no significant drift over the last 20 "
+        "periods, their standard error above 1e-5): the mean of those periods.",
+    ]
     return out
 
 
