@@ -173,6 +173,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     bar.close()
     errors = []
     sim = result.simulation
+    if sim is None and keep:  # answered without a run (a free swimmer that does not beat)
+        asked = [f"--plot {args.plot}"] * (args.plot is not None) + [f"--timeseries {args.timeseries}"] * (
+            args.timeseries is not None
+        )
+        errors += [f"cannot write {what}: {result.note}" for what in asked]
     if sim is not None:
         if args.plot is not None:
             from flexswim.fmu.studies.plots import plot_run

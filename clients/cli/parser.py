@@ -29,6 +29,18 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _workers(text: str) -> int:
+    """--workers: a whole number of embedded Dask workers, at least 1 (0 or a negative count would
+    start no worker, and the sweep would wait for one forever)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {n}")
+    return n
+
+
 def _add_service_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--url",
@@ -142,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --cluster, repeatable: cores (workers per job), memory (per worker), walltime, "
         "max-workers, venv, queue, account, interface, local-directory, log-directory, job-extra, prologue",
     )
-    w.add_argument("--workers", type=int, help="embedded cluster size (default: the number of cores)")
+    w.add_argument("--workers", type=_workers, help="embedded cluster size, >= 1 (default: the cores)")
     w.add_argument("--cache", type=Path, help="case-result cache folder (default OUT/cache)")
     w.add_argument(
         "--spec",
@@ -165,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--host", help="address to bind (default 127.0.0.1; others need API keys)")
     v.add_argument("--port", type=int, help="port (default 8000)")
     v.add_argument("--db", type=Path, metavar="PATH", help="job store (default flexswim-jobs.sqlite3)")
-    v.add_argument("--workers", type=int, help="embedded cluster size (default: the number of cores)")
+    v.add_argument("--workers", type=_workers, help="embedded cluster size, >= 1 (default: the cores)")
     v.add_argument(
         "--runner",
         choices=("process", "inline"),

@@ -70,6 +70,37 @@ def _predicted_speed(spec: Spec) -> float | None:
     return float(U) if linear.converged and U is not None and math.isfinite(U) and U > 0 else None
 
 
+AT_REST = (
+    "the gait moves no point of the body (zero tail excursion), so it makes no thrust and a free "
+    "swimmer started from rest stays at rest: U = 0 m/s, St undefined; nothing was simulated"
+)
+
+
+def _beats_not(spec: Spec) -> bool:
+    """Whether the gait moves no point of the body (a wave of zero amplitude, a plate neither heaving
+    nor pitching): its tail excursion is zero."""
+    from .gaits import gait_from_spec
+
+    return gait_from_spec(spec).tail_excursion() == 0.0
+
+
+def _at_rest(spec: Spec) -> CaseResult:
+    """A free swimmer whose gait does not move, started from rest: the steady state is known at once,
+    rest (no flow, no force, no drag), so no run is made."""
+    return CaseResult.build(
+        spec,
+        frequency=spec.gait.frequency,
+        amplitude=0.0,
+        periods=0,
+        converged=True,
+        residual=0.0,
+        U=0.0,
+        thrust=0.0,
+        drag=0.0,
+        note=AT_REST,
+    )
+
+
 def run(
     spec: Spec,
     progress: Progress | None = None,
@@ -94,6 +125,10 @@ def run(
         from .linear import linear_result
 
         result = linear_result(spec)
+        result.wall_time = time.perf_counter() - t_wall
+        return result
+    if spec.motion.type == "free" and not initial_speed and _beats_not(spec):
+        result = _at_rest(spec)
         result.wall_time = time.perf_counter() - t_wall
         return result
     if accelerate and initial_speed is None and spec.motion.type == "free":

@@ -113,6 +113,14 @@ def test_sweep_into_an_unwritable_folder_is_one_line(no_run, tmp_path):
     assert_usage_error(*cli("sweep", "vortex-drag", "--quick", "--out", str(file)), "not a folder")
 
 
+@pytest.mark.parametrize("command", ["sweep", "serve"])
+@pytest.mark.parametrize("value", ["-1", "0", "x"])
+def test_a_worker_count_below_one_is_refused_not_waited_on(no_run, command, value):
+    # -1 used to start a cluster of no worker and wait for one forever; 0 silently meant all cores.
+    argv = ["sweep", "vortex-drag", "--quick"] if command == "sweep" else ["serve"]
+    assert_usage_error(*cli(*argv, "--workers", value), "--workers", "whole number >= 1", value)
+
+
 @pytest.mark.parametrize(
     "doc, fragments",
     [
@@ -305,3 +313,23 @@ def test_the_cli_figure_shades_where_the_fast_start_ended(monkeypatch, tmp_path)
     assert seen["data"]["fast_start"]["end"] == pytest.approx(seen["periods"] * 1.0)  # f = 1 Hz
     rc, _, _ = cli("simulate", *PANEL, "--plot", str(tmp_path / "b.png"), "--cold-start", "--json")
     assert seen["periods"] == 0 and seen["data"]["fast_start"] is None
+
+
+def test_zero_amplitude_is_answered_at_once_and_asked_outputs_are_refused(tmp_path):
+    # A free swimmer that does not beat stays at rest: the answer is immediate (no run), and a figure or
+    # time series asked for is one error line each (nothing was simulated), the result printed all the same.
+    png, csv = tmp_path / "run.png", tmp_path / "run.csv"
+    rc, out, err = cli(
+        "simulate", "--amplitude", "0", "--cp", "0.01", "--json", "--plot", str(png), "--timeseries", str(csv)
+    )
+    doc = json.loads(out)
+    assert rc == 1 and doc["converged"] and doc["U"] == 0 and doc["periods"] == 0 and doc["St"] is None
+    assert "stays at rest" in doc["note"]
+    lines = err.strip().splitlines()
+    errors = [ln.removeprefix("flexswim: error: ") for ln in lines if ln.startswith("flexswim: error: ")]
+    assert [e.split(": ", 1)[0] for e in errors] == [
+        f"cannot write --plot {png}",
+        f"cannot write --timeseries {csv}",
+    ], err
+    assert all("nothing was simulated" in e for e in errors)
+    assert not png.exists() and not csv.exists() and "Traceback" not in err

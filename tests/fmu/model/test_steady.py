@@ -123,3 +123,25 @@ def test_failures_are_results_not_exceptions(monkeypatch):
     r = run(free(cp=0.01))
     assert r.converged is False
     assert "non-finite" in r.failure or "did not converge" in r.failure
+
+
+@pytest.mark.parametrize(
+    "gait",
+    [{"amplitude": 0.0}, {"type": "heave_pitch", "heave": 0.0, "pitch": 0.0}],
+    ids=["wave", "plate"],
+)
+def test_zero_amplitude_is_answered_at_once(gait, monkeypatch):
+    """A free swimmer whose gait moves no point of the body makes no thrust: from rest it stays at
+    rest, whatever its drag. That is the answer, U = 0, without a run (it used to run 500 periods,
+    177 s, and fail "not steady"). Given a speed to start from, it is simulated as before."""
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("a Simulation was made")
+
+    monkeypatch.setattr(simulation, "Simulation", no_simulation)
+    r = run(Spec.model_validate({"gait": gait, "drag": {"cp": 0.01}}))
+    assert r.converged and r.failure is None and r.periods == 0
+    assert r.U == 0.0 and r.thrust == 0.0 and r.drag == 0.0 and r.St is None
+    assert "stays at rest" in r.note and "nothing was simulated" in r.note
+    with pytest.raises(AssertionError, match="a Simulation was made"):
+        run(Spec.model_validate({"gait": gait, "drag": {"cp": 0.01}}), initial_speed=0.5)
