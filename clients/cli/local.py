@@ -67,9 +67,19 @@ def print_table(result: dict) -> None:
     for k in TABLE_FIELDS:
         if k in result and not (k in ("failure", "note") and result[k] is None):
             v = result[k]
-            text = f"{v:.6g}" if isinstance(v, float) else str(v)
+            text = _plain(v)
             unit = TABLE_UNITS[k] if v is not None else ""
             print(f"{k:28s} {text}{f' [{unit}]' if unit else ''}")
+
+
+def _plain(v: Any) -> str:
+    """A value as a person reads it: numbers to 6 digits, yes/no for flags, "undefined" for a value
+    that has none (St of a swimmer without speed), never a Python repr."""
+    if v is None:
+        return "undefined"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 def dump_json(doc: Any) -> None:

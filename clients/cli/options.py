@@ -14,7 +14,18 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from flexswim.fmu.model.schema import Body, Drag, Fluid, HeavePitchGait, Numerics, Spec, WaveGait
+from flexswim.fmu.model.schema import (
+    MAX_A_STAR,
+    MAX_SLOPE,
+    Body,
+    Drag,
+    Fluid,
+    HeavePitchGait,
+    Numerics,
+    Spec,
+    WaveGait,
+    spine_amplitude_limit,
+)
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
@@ -46,8 +57,20 @@ def _describe(field: FieldInfo) -> str:
         parts.append(f"[{unit}]")
     if bounds:
         parts.append(f"({', '.join(bounds)})")
-    parts.append(f"default {field.default}")
-    return " ".join(p for p in parts if p)
+    parts.append(f"default {'null' if field.default is None else field.default}")
+    return " ".join(p for p in parts if p) + _joint_limit(field)
+
+
+def _joint_limit(field: FieldInfo) -> str:
+    """The limits of a field that depend on others (checked on the whole spec), in its help: the
+    wave's amplitude, bounded by A* <= MAX_A_STAR and by the inextensible spine's slope."""
+    if field is not WaveGait.model_fields["amplitude"]:
+        return ""
+    L, eps = Body.model_fields["length"].default, WaveGait.model_fields["epsilon"].default
+    return (
+        f"; also A* = A/L <= {MAX_A_STAR} and A below the spine's limit (slope |dy/ds| < {MAX_SLOPE} at "
+        f"the tail): {spine_amplitude_limit(L, L, eps):.4g} m at the default L, wavelength and epsilon"
+    )
 
 
 def spec_options() -> dict[str, tuple[str, str, FieldInfo]]:

@@ -32,6 +32,17 @@ MAX_SLOPE = 0.99  # |dy/ds| of the wave; x' = -sqrt(1 - y'^2) must stay real and
 INPUTS = ("amplitude", "frequency", "cp", "alpha")  # what may change during a run (Spec.with_inputs)
 
 
+def _slope_per_amplitude(length: float, wavelength: float, epsilon: float) -> float:
+    """The travelling wave's largest spine slope |dy/ds| (reached at the tail) per metre of amplitude."""
+    return 0.5 / (1 + epsilon) * math.hypot(1 / length, (1 + epsilon) * 2 * math.pi / wavelength)
+
+
+def spine_amplitude_limit(length: float, wavelength: float, epsilon: float) -> float:
+    """The amplitude A (m, peak to peak) at which the travelling wave's spine slope |dy/ds| reaches
+    MAX_SLOPE at the tail: an inextensible spine needs A below it (and A <= MAX_A_STAR L)."""
+    return MAX_SLOPE / _slope_per_amplitude(length, wavelength, epsilon)
+
+
 class _Model(BaseModel):
     # Strict floats refuse booleans and strings; ints are still accepted where a float is asked.
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
@@ -306,15 +317,21 @@ class Spec(_Model):
         L = self.body.length
         if self.gait.type == "wave":
             a_star = self.gait.amplitude / L
-            if a_star > MAX_A_STAR:
-                raise ValueError(
-                    f"gait.amplitude = {self.gait.amplitude} m gives A* = amplitude/length = {a_star:.4g}; "
-                    f"allowed range is 0 <= A* <= {MAX_A_STAR} (amplitude <= {MAX_A_STAR * L:g} m)"
-                )
             lam = self.gait.wavelength if self.gait.wavelength is not None else L
             eps = self.gait.epsilon
+            spine = spine_amplitude_limit(L, lam, eps)
+            if a_star > MAX_A_STAR:
+                also = (
+                    f"; this wave's spine also needs amplitude < {spine:.4g} m"
+                    if spine < MAX_A_STAR * L
+                    else ""
+                )
+                raise ValueError(
+                    f"gait.amplitude = {self.gait.amplitude} m gives A* = amplitude/length = {a_star:.4g}; "
+                    f"allowed range is 0 <= A* <= {MAX_A_STAR} (amplitude <= {MAX_A_STAR * L:g} m){also}"
+                )
             # The tail's largest slope |dy/ds|; an inextensible spine needs it below 1.
-            per_amp = 0.5 / (1 + eps) * math.hypot(1 / L, (1 + eps) * 2 * math.pi / lam)
+            per_amp = _slope_per_amplitude(L, lam, eps)
             if self.gait.amplitude * per_amp >= MAX_SLOPE:
                 raise ValueError(
                     f"gait.amplitude = {self.gait.amplitude} m makes the spine slope |dy/ds| reach "

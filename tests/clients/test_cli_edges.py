@@ -333,3 +333,25 @@ def test_zero_amplitude_is_answered_at_once_and_asked_outputs_are_refused(tmp_pa
     ], err
     assert all("nothing was simulated" in e for e in errors)
     assert not png.exists() and not csv.exists() and "Traceback" not in err
+
+
+def test_help_ranges_are_the_real_limits_and_one_refusal_names_them():
+    # The amplitude's help said "<= 5.0"; 0.9 was refused as "A* <= 0.5", then 0.5 as "the spine needs
+    # amplitude < 0.3126 m": three tries. The help and the first refusal now name the joint limits.
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as exit_:
+        main(["simulate", "--help"])
+    assert exit_.value.code == 0
+    flat = " ".join(out.getvalue().split())
+    assert "A* = A/L <= 0.5" in flat and "0.3126 m at the default L, wavelength and epsilon" in flat
+    assert "default None" not in flat and "default null" in flat  # the wavelength: JSON's word
+    rc, out, err = cli("simulate", "--amplitude", "0.9")
+    assert rc == 2 and "A* <= 0.5" in err and "amplitude < 0.3126 m" in err
+
+
+def test_human_output_has_no_python_reprs():
+    # "St None" and "converged True" were Python's words in the table.
+    rc, out, _ = cli("simulate", "--amplitude", "0")
+    rows = {line.split()[0]: " ".join(line.split()[1:]) for line in out.splitlines()}
+    assert rc == 0 and rows["St"] == "undefined" and rows["converged"] == "yes"
+    assert not any(word in out.split() for word in ("None", "True", "False"))
