@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import socket
+import sys
 import sqlite3
 from collections.abc import Mapping
 from typing import Any
@@ -82,12 +83,20 @@ def prepare(settings: Settings) -> socket.socket:
     return sock
 
 
+def serving_line(sock: socket.socket) -> str:
+    """The line `flexswim serve` prints first: the address it serves, as a URL to open."""
+    host, port = sock.getsockname()[:2]
+    shown = f"[{host}]" if ":" in host else host
+    return f"flexswim: serving on http://{shown}:{port} (API docs at http://{shown}:{port}/docs)"
+
+
 def serve(settings: Settings, sock: socket.socket) -> None:
     """Serve the app of ``settings`` on ``sock`` (from :func:`prepare`) until stopped; the socket is
     closed at the end. One API process (no --reload) and its job runner (a child process by default),
     to which the embedded cluster belongs. Other servers may share the store: jobs are leased
     (:mod:`.leases`), each runs once."""
     try:
+        print(serving_line(sock), file=sys.stderr, flush=True)
         config = uvicorn.Config(create_app(settings), log_level="info")
         uvicorn.Server(config).run(sockets=[sock])
     finally:

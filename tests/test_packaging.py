@@ -101,6 +101,12 @@ def _check_install(env_dir: Path, work: Path, full: bool) -> None:
                 pass
             assert time.monotonic() < deadline, "the service did not become healthy"
             time.sleep(0.3)
+        # The serve command says where it serves (it used to print only the Dask dashboard's URL), and
+        # a browser opening that address is sent to the API's docs.
+        log.flush()
+        assert f"flexswim: serving on http://127.0.0.1:{port}" in (work / "serve.log").read_text()
+        root = httpx.get(f"http://127.0.0.1:{port}/", timeout=5)
+        assert root.status_code == 307 and root.headers["location"] == "/docs"
     finally:
         server.terminate()
         server.wait(timeout=30)

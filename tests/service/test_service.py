@@ -30,6 +30,13 @@ def server(tmp_path_factory):
         yield http
 
 
+def test_the_root_sends_a_browser_to_the_api_docs(server):
+    # GET / was 404: a browser opening the service's address found nothing.
+    r = server.get("/", follow_redirects=False)
+    assert r.status_code == 307 and r.headers["location"] == "/docs"
+    assert server.get("/", follow_redirects=True).status_code == 200
+
+
 def test_simulation_job_succeeds_with_result_fields(server):
     r = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": FAST}})
     assert r.status_code == 202
