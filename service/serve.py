@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import errno
 import socket
-import sys
 import sqlite3
+import sys
 from collections.abc import Mapping
 from typing import Any
 
