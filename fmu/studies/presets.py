@@ -152,8 +152,13 @@ def grid_specs(doc: dict) -> tuple[list[dict], list[str]]:
     """The specs of a grid sweep (every combination, the first key varying slowest) and a label of
     each ('gait.amplitude=0.1, drag.cp=0.01')."""
     grid, base = doc["grid"], doc.get("base", {})
-    if not isinstance(grid, dict) or not grid:
+    if not isinstance(grid, dict):
         raise ValueError("grid: expected an object of 'section.field': [values, ...]")
+    if not grid:
+        raise ValueError(
+            "grid: the object is empty (the grid would have no cases); give at least one "
+            "'section.field': [values, ...]"
+        )
     if not isinstance(base, dict):
         raise ValueError(f"base: expected a spec (a JSON object), got {type(base).__name__}")
     for key, values in grid.items():
@@ -217,6 +222,8 @@ def load_sweep_file(path: str | Path) -> list[tuple[str | None, Spec]]:
         specs = doc
     else:
         raise ValueError("a sweep file holds a list of specs, {'cases': [...]} or {'base': ..., 'grid': ...}")
+    if not specs:  # the service's rule too (a sweep job has at least one case)
+        raise ValueError("the sweep file has no cases: a sweep needs at least one")
     cases = []
     for i, data in enumerate(specs):
         name = f"case {i}" + (f" ({labels[i]})" if labels else "")

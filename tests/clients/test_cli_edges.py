@@ -141,6 +141,11 @@ def test_a_worker_count_below_one_is_refused_not_waited_on(no_run, command, valu
         ({"base": {}, "grid": {"drag.cp": [0.0]}, "cases": []}, ["unknown top-level key"]),
         ({"bogus": []}, ["a sweep file holds", "bogus"]),
         ({"cases": [{"bogus": 1}]}, ["case 0:", "bogus"]),
+        # An empty sweep: 0 cases locally while the service answered 422; now refused alike.
+        ({"cases": []}, ["no cases", "at least one"]),
+        ([], ["no cases", "at least one"]),
+        # "grid": {} was told it is not an object.
+        ({"base": {}, "grid": {}}, ["grid: the object is empty", "no cases"]),
     ],
 )
 def test_sweep_file_errors_name_the_key_or_the_case(no_run, tmp_path, doc, fragments):
