@@ -27,6 +27,7 @@ def list_figures(job: JobDep, store: StoreDep) -> dict:
     return {"names": names, "urls": [f"/v1/jobs/{job['id']}/figures/{n}.png" for n in names]}
 
 
+@router.head("/{job_id}/figures/{name}.png", include_in_schema=False)
 @router.get(
     "/{job_id}/figures/{name}.png",
     response_class=Response,
@@ -54,6 +55,7 @@ def get_figure(job: JobDep, name: str, store: StoreDep, who: OwnerDep) -> Respon
     return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=3600"})
 
 
+@router.head("/{job_id}/timeseries", include_in_schema=False)
 @router.get(
     "/{job_id}/timeseries",
     response_class=Response,

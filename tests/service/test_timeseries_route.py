@@ -55,6 +55,17 @@ def test_the_service_and_the_command_line_give_the_same_series(server, tmp_path)
     assert server.get(f"/v1/jobs/{job['id']}/figures/_timeseries.png").status_code == 404
 
 
+def test_head_on_the_file_routes_answers_what_get_would(server):
+    # `curl -I` on the time-series route was 405: HEAD gives GET's status and headers, no body.
+    job = server.post("/v1/jobs", json={"kind": "simulation", "spec": SPEC}).json()
+    assert _wait(server, job["id"])["status"] == "succeeded"
+    for path in (f"/v1/jobs/{job['id']}/timeseries", f"/v1/jobs/{job['id']}/figures/transient.png"):
+        get, head = server.get(path), server.head(path)
+        assert head.status_code == get.status_code == 200, path
+        assert head.headers["content-type"] == get.headers["content-type"] and head.content == b"", path
+    assert server.head(f"/v1/jobs/{job['id']}/figures/nope.png").status_code == 404
+
+
 def test_a_sweep_has_no_time_series(server):
     job = server.post("/v1/jobs", json={"kind": "sweep", "cases": [SPEC]}).json()
     _wait(server, job["id"])
