@@ -131,7 +131,7 @@ def test_an_empty_status_is_no_filter_and_an_unknown_one_is_422(http, app):
         ("/v1/jobs", "DELETE", ["GET", "POST"]),  # two routes on one path
         ("/v1/jobs/nope", "PUT", ["GET", "DELETE"]),
         ("/v1/jobs/nope/cancel", "GET", ["POST"]),
-        ("/v1/jobs/nope/figures/transient.png", "POST", ["GET"]),
+        ("/v1/jobs/nope/figures/transient.png", "POST", ["GET", "HEAD"]),  # HEAD: curl -I
         ("/healthz", "PATCH", ["GET"]),
         ("/docs-static/swagger-ui.css", "POST", ["GET", "HEAD"]),  # a mounted folder
     ],
