@@ -10,6 +10,7 @@ reason (one line, exit code 2).
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -23,6 +24,8 @@ def _probe(folder: Path) -> str | None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".flexswim-probe-"):
             pass
     except OSError as exc:
+        if exc.errno == errno.ENOENT and folder.is_dir():  # the OS's words would say it does not exist
+            return "the folder exists but takes no new files: a virtual file system, such as /proc or /sys"
         return exc.strerror or type(exc).__name__
     return None
 

@@ -55,7 +55,10 @@ def no_run(monkeypatch):
     [
         (["--plot", "/nonexistent/x.png"], ["--plot", "/nonexistent", "does not exist"]),
         (["--timeseries", "/nonexistent/x.csv"], ["--timeseries", "does not exist"]),
-        (["--timeseries", "/proc/x.csv"], ["--timeseries", "cannot write into the folder /proc"]),
+        (
+            ["--timeseries", "/proc/x.csv"],
+            ["--timeseries", "cannot write into the folder /proc", "takes no new files"],
+        ),
         (["--plot", "x.gif"], ["--plot x.gif", "allowed: .png, .svg, .pdf"]),
         (["--plot", "x"], ["(no extension)"]),
         (["--timeseries", "x.txt"], ["--timeseries x.txt", "allowed: .csv, .h5, .hdf5"]),
