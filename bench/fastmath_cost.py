@@ -76,7 +76,7 @@ def _case_seconds(fastmath: bool) -> tuple[float, float]:
 def make() -> list[str]:
     variants = {
         "strict flags (the default: nnan, ninf, nsz, contract)": set(jit.STRICT_FLAGS),
-        "full fast-math (reassociation; before the change)": True,
+        "full fast-math (reassociation allowed, as before the change; the same source)": True,
         "no fast-math (FLEXSWIM_FASTMATH=0)": False,
     }
     fns = {label: _compiled(flags) for label, flags in variants.items()}
