@@ -330,7 +330,10 @@ def test_server_sigkill_during_submissions_keeps_every_accepted_job(tmp_path):
             _wait_healthy(http, proc)
             from support.loadtest import wait_until_idle
 
-            wait_until_idle(base, timeout=120)
+            # A condition, with a deadline only against a hang: how many jobs were accepted in the 2 s,
+            # and so how long they take to run, depends on the machine and its load (120 s ran out
+            # once on a loaded machine; 75 s is usual here).
+            wait_until_idle(base, timeout=600)
             statuses = {http.get(f"/v1/jobs/{j}").json()["status"] for j in accepted}
             assert statuses == {"succeeded"}
             total = http.get("/v1/jobs", params={"limit": 1}).json()["total"]
@@ -395,7 +398,7 @@ def test_a_full_store_answers_503_and_keeps_every_accepted_job(tmp_path, small_d
             assert http.get(f"/v1/jobs/{accepted[0]}").status_code == 200  # reads still work
 
             _remount(small_disk, "size=64m")  # room again: the kept results are written
-            wait_until_idle(base, timeout=120)
+            wait_until_idle(base, timeout=600)  # a condition; the deadline only against a hang
             assert {http.get(f"/v1/jobs/{j}").json()["status"] for j in accepted} == {"succeeded"}
 
             assert http.get("/v1/jobs", params={"limit": 1}).json()["total"] == len(accepted)
