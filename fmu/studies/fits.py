@@ -315,7 +315,14 @@ def fit_cases(cases: list[dict]) -> dict:
     groups = group_by([(round(float(a), 9),) for a in c["A_star"][vd]], c["A_star"][vd], c["St"][vd])
     a_vd = np.array([g[0].mean() for g in groups.values()])
     st_vd = np.array([g[1].mean() for g in groups.values()])
-    p = attempt("p", lambda: fit_p(a_vd, st_vd))
+    if not vd.any() and pd.any():  # the pressure-drag laws rest on p, which only the vortex-drag cases give
+        fit["notes"].append(
+            "p: not fitted: there are no vortex-drag cases (C_P = 0, alpha = 0); k0, k1 and k2 need p from "
+            "them: run the vortex-drag study too (`flexswim sweep paper`, or a sweep file with both)"
+        )
+        p = None
+    else:
+        p = attempt("p", lambda: fit_p(a_vd, st_vd))
     if p:
         fit["p"] = p
         k = attempt("k0/k1/k2", lambda: fit_pressure(c["A_star"][pd], c["St"][pd], c["cp"][pd], p))

@@ -132,3 +132,25 @@ def test_k3_from_the_friction_dominated_cases_ignores_the_vortex_dominated_ones(
     dominated = np.abs(K2 * a**2 + K1 * st * a) < 0.1 * st**2
     assert k3["n"] == int(dominated.sum()) and 3 <= k3["n"] < a.size
     assert not dominated[(a == 0.2) & (re == re.max())].any()
+
+
+def test_a_pressure_drag_only_sweep_says_why_nothing_is_fitted():
+    # `sweep pressure-drag --quick` printed an empty table and "p: not fitted (... got 0)": the
+    # pressure-drag laws need p, which only vortex-drag cases give. The note says so.
+    def case(a, cp):
+        st = 1.0 * a + 2.0 * cp
+        spec = {"drag": {"cp": cp, "alpha": 0.0}}
+        return {
+            "converged": True,
+            "St": st,
+            "A_star": a,
+            "Re": 1e5,
+            "Sw": 1e6,
+            "spec": spec,
+            "study": "pressure-drag",
+        }
+
+    fit = an.fit_cases([case(a, cp) for a in (0.02, 0.05, 0.08) for cp in (0.003, 0.03)])
+    assert "p" not in fit and "k0" not in fit
+    (note,) = [n for n in fit["notes"] if n.startswith("p:")]
+    assert "no vortex-drag cases" in note and "k0, k1 and k2 need p" in note
