@@ -23,6 +23,14 @@ the reference point's own motion, F . (U, V), is left out (it is exchanged with 
 energy and the parasitic drag). The Simulation records it with every sample
 (``Simulation.deformation_power``).
 
+Its accuracy is only first order in 1/N, on both lattices: the element loads times the velocities
+at the collocation points. Measured against linear theory's P (towed wave, A* = 0.001, U = 1 m/s,
+T/40): -61, -29, -14, -7 % at 20, 40, 80, 160 elements of the quarter lattice (the node lattice:
+about the same); at A* = 0.05, U = 0.625 m/s: +35, +17, +7, +3 % (with the finite amplitude's share).
+The forces are second order on the quarter lattice; a power of the same order (the lattice's
+potential jump integrated exactly against the velocity, as the pressure force is against the normal)
+is still to be written.
+
 Files, by the extension of the path (:func:`format_of`):
 
 - CSV (``.csv``): a first line ``# flexswim timeseries | units: t [s], U [m/s], ... | sampling: ... |
