@@ -26,6 +26,7 @@ from flexswim.fmu.model.schema import Spec
 
 from .cache import ResultCache
 from .cluster import ClusterConfig
+from .cost import longest_first
 from .fits import fit_cases
 from .presets import classify
 
@@ -162,9 +163,18 @@ def run_sweep(
 
         client, engine = dask_client(scheduler, workers, scheduler_file, cluster, cases=len(todo))
         try:
+            # The costliest cases first (submitted first, and at a higher priority), so that one slow
+            # case does not finish the sweep alone (cost.py).
+            order = longest_first(todo)
             futures = {
-                client.submit(case_document, spec.model_dump_json(), key=f"flexswim-case-{k}", pure=False): k
-                for k, spec in todo.items()
+                client.submit(
+                    case_document,
+                    todo[k].model_dump_json(),
+                    key=f"flexswim-case-{k}",
+                    pure=False,
+                    priority=len(order) - rank,
+                ): k
+                for rank, k in enumerate(order)
             }
             for fut in as_completed(futures):
                 k = futures[fut]
