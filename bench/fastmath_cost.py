@@ -30,7 +30,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from flexswim.fmu.model import jit, vortex  # noqa: E402
-from mdsection import section_main  # noqa: E402
+from mdsection import cpu_model, git_commit, section_main  # noqa: E402
 
 HEADING = "## Fast-math flags and reproducible numbers (bench/fastmath_cost.py)"
 CASE = (
@@ -80,20 +80,12 @@ def make() -> list[str]:
         "no fast-math (FLEXSWIM_FASTMATH=0)": False,
     }
     fns = {label: _compiled(flags) for label, flags in variants.items()}
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout
-    cpu = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if ln.startswith("model name")
-        ),
-        "?",
-    )
+    commit, cpu = git_commit(), cpu_model()
     lines = [
         HEADING,
         "",
         f"`python bench/fastmath_cost.py --update docs/BENCHMARKS.md`, {dt.date.today().isoformat()}, commit "
-        f"{commit.strip()}, {cpu}. Biot-Savart sum: pairs per second, median of 7, the same source "
+        f"{commit}, {cpu}. Biot-Savart sum: pairs per second, median of 7, the same source "
         "compiled three ways in one process.",
         "",
         "| flags | 500 x 500 | 2000 x 2000 | 8000 x 8000 | against strict (2000 x 2000) |",

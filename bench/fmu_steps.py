@@ -22,7 +22,7 @@ import textwrap
 from datetime import date
 from pathlib import Path
 
-from mdsection import section_main
+from mdsection import cpu_model, section_main
 
 HEADING = "## FMU"
 STOP, H = 60.0, 1.0 / 64.0
@@ -97,15 +97,7 @@ def make() -> list[str]:
             f"| {label} | {state} | {r['first']:.2f} s | {ms['median']:.2f} ms | {ms['p99']:.1f} ms "
             f"| {ms['max']:.0f} ms ({r['max_at']:.1f} s) | {ms['max'] / ms['median']:.0f}x | {r['over20']} |"
         )
-    cpu = platform.processor() or platform.machine()
-    try:
-        cpu = next(
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        )
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_model()
     import fmpy
     import numba
     import pythonfmu

@@ -27,7 +27,6 @@ from __future__ import annotations
 import datetime as dt
 import math
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -41,7 +40,7 @@ from flexswim.fmu.model.schema import Spec  # noqa: E402
 from flexswim.fmu.model.simulation import Simulation  # noqa: E402
 from flexswim.fmu.model.steady import first_harmonic, run  # noqa: E402
 from flexswim.fmu.model.theory import garrick_heave_thrust_coefficient, theodorsen_lift  # noqa: E402
-from mdsection import section_main  # noqa: E402
+from mdsection import cpu_model, git_commit, section_main  # noqa: E402
 from support.physics import RHO, harmonic, last_period, plate_spec, run_periods  # noqa: E402
 
 HEADING = "## Body lattice study (bench/lattice_study.py)"
@@ -241,17 +240,7 @@ def _default_section() -> list[str]:
 
 def make() -> list[str]:
     t0 = time.perf_counter()
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
-    cpu = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if ln.startswith("model name")
-        ),
-        "?",
-    )
+    commit, cpu = git_commit(), cpu_model()
     lines = [
         HEADING,
         "",

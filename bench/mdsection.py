@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import platform
+import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
@@ -35,6 +37,25 @@ def foreign_sections(path: Path, own: list[str]) -> list[str]:
         return []
     mine = {line for line in own if line.startswith("## ")}
     return [body for heading, body in sections(path.read_text()).items() if heading not in mine]
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), else what the platform module says, for a section's
+    provenance line."""
+    try:
+        return next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
+    except (OSError, StopIteration):
+        return platform.processor() or platform.machine()
+
+
+def git_commit() -> str:
+    """The short hash of the checkout's HEAD ("" outside a git checkout), for a provenance line."""
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return out.stdout.strip()
 
 
 def section_main(doc: str, heading: str, make: Callable[[], list[str]]) -> int:

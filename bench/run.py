@@ -218,14 +218,9 @@ def linear_theory_section() -> list[str]:
 
 
 def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from mdsection import cpu_model
+
+    cpu = cpu_model()
     return (
         f"{cpu}, {os.cpu_count()} cores; Linux {platform.release()}; Python {platform.python_version()}, "
         f"numpy {np.__version__}, numba {numba.__version__}"
