@@ -129,7 +129,16 @@ PARAMETERS = {
 }
 MOTION_MODES = ("free", "towed")
 LATTICES: tuple[str, ...] = get_args(Numerics.model_fields["lattice"].annotation)
-FIXED = (*PARAMETERS, "motion", "lattice")
+# The string parameters: name -> (allowed values, default, description).
+CHOICES: dict[str, tuple[tuple[str, ...], str, str | None]] = {
+    "motion": (MOTION_MODES, "free", "motion mode: 'free' (self-propelled) or 'towed' at towed_speed"),
+    "lattice": (
+        LATTICES,
+        Numerics.model_fields["lattice"].default,
+        Numerics.model_fields["lattice"].description,
+    ),
+}
+FIXED = (*PARAMETERS, *CHOICES)
 
 # Outputs are results, not schema fields: (unit, description). Instantaneous values are those of
 # the solution interpolated to the communication point; means are over the last beat period 1/f.
@@ -305,8 +314,8 @@ class SwimmerLogic:
         for name, (_s, model, field) in {**INPUTS, **PARAMETERS}.items():
             setattr(self, name, model.model_fields[field].default)
         self.wavelength = 0.0  # the schema's null: one body length
-        self.motion = "free"
-        self.lattice = Numerics.model_fields["lattice"].default
+        for name, (_allowed, default, _desc) in CHOICES.items():
+            setattr(self, name, default)
         for name in OUTPUTS:
             setattr(self, name, 0.0)
         self.residual = 1.0  # not known yet
@@ -342,28 +351,18 @@ class SwimmerLogic:
                     description=desc,
                 )
             )
-        out.append(
-            dict(
-                name="motion",
-                kind="string",
-                causality="parameter",
-                unit=None,
-                min=None,
-                max=None,
-                description="motion mode: 'free' (self-propelled) or 'towed' at towed_speed",
+        for name, (_allowed, _default, desc) in CHOICES.items():
+            out.append(
+                dict(
+                    name=name,
+                    kind="string",
+                    causality="parameter",
+                    unit=None,
+                    min=None,
+                    max=None,
+                    description=desc,
+                )
             )
-        )
-        out.append(
-            dict(
-                name="lattice",
-                kind="string",
-                causality="parameter",
-                unit=None,
-                min=None,
-                max=None,
-                description=Numerics.model_fields["lattice"].description,
-            )
-        )
         for name, (unit, desc) in OUTPUTS.items():
             out.append(
                 dict(
@@ -415,13 +414,12 @@ class SwimmerLogic:
     def initialize(self) -> None:
         """Build the Simulation from the parameters and inputs (FMUError if they are invalid)."""
         self.sim = None
-        if self.motion not in MOTION_MODES:
-            self.fail(f"invalid parameter: motion = {self.motion!r}: allowed values are 'free' and 'towed'")
-        if self.lattice not in LATTICES:
-            self.fail(
-                f"invalid parameter: lattice = {self.lattice!r}: allowed values are "
-                + " and ".join(repr(v) for v in LATTICES)
-            )
+        for name, (allowed, _default, _desc) in CHOICES.items():
+            if getattr(self, name) not in allowed:
+                self.fail(
+                    f"invalid parameter: {name} = {getattr(self, name)!r}: allowed values are "
+                    + " and ".join(repr(v) for v in allowed)
+                )
         try:
             self.sim = Simulation(self.spec(), frequency_ramp_periods=FREQUENCY_RAMP_PERIODS)
         except ValidationError as exc:
