@@ -33,6 +33,17 @@ def run_periods(spec: Spec, periods: int) -> Simulation:
     return sim
 
 
+def assert_kelvin_every_step(spec: Spec, periods: int = 12) -> None:
+    """Run ``spec`` for ``periods`` periods: bound + wake circulation is 0 to 1e-12 of the largest bound
+    circulation at every step (a towed swimmer's wake must have reached its freeze by then)."""
+    sim = run_periods(spec, periods)
+    r = sim.records()
+    assert sim.flow.wake.first_active > 0 or spec.gait.type == "heave_pitch"
+    scale = np.abs(r["bound_circulation"]).max()
+    assert scale > 0
+    assert np.abs(r["total_circulation"]).max() <= 1e-12 * scale
+
+
 def last_period(sim: Simulation, name: str) -> tuple[np.ndarray, np.ndarray]:
     n = sim.spec.numerics.steps_per_period
     r = sim.records()

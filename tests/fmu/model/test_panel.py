@@ -26,7 +26,7 @@ from flexswim.fmu.model.theory import (
 )
 from flexswim.fmu.model.vortex import segment_velocity
 from support import physics
-from support.physics import RHO, harmonic, last_period, run_periods
+from support.physics import RHO, assert_kelvin_every_step, harmonic, last_period, run_periods
 
 
 def plate_spec(*args, **kwargs) -> Spec:
@@ -46,12 +46,7 @@ def test_kelvin_total_circulation_is_zero_every_step(shedding):
         ),
         plate_spec(1.0, heave=0.05, pitch=5.0, panels=20, spp=40, shedding=shedding),
     ):
-        sim = run_periods(spec, 12)
-        r = sim.records()
-        assert sim.flow.wake.first_active > 0 or spec.gait.type == "heave_pitch"
-        scale = np.abs(r["bound_circulation"]).max()
-        assert scale > 0
-        assert np.abs(r["total_circulation"]).max() <= 1e-12 * scale
+        assert_kelvin_every_step(spec)
 
 
 @pytest.mark.parametrize("panels", [20, 80])

@@ -14,13 +14,12 @@ from __future__ import annotations
 import functools
 import math
 
-import numpy as np
 import pytest
 from flexswim.fmu.model.linear import linear_result, p_limit
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.steady import first_harmonic, run
 from flexswim.fmu.model.theory import garrick_heave_thrust_coefficient, theodorsen_lift
-from support.physics import RHO, harmonic, last_period, plate_spec, run_periods
+from support.physics import RHO, assert_kelvin_every_step, harmonic, last_period, plate_spec, run_periods
 
 H0 = 0.0025  # heave amplitude (m) of the unit-chord plate: h0/b = 0.005, the linear limit
 
@@ -37,12 +36,7 @@ def test_kelvin_total_circulation_is_zero_every_step():
         plate_spec(1.0, heave=0.05, pitch=5.0, panels=20, spp=40),
     ):
         assert spec.numerics.lattice == "quarter"
-        sim = run_periods(spec, 12)
-        r = sim.records()
-        assert sim.flow.wake.first_active > 0 or spec.gait.type == "heave_pitch"
-        scale = np.abs(r["bound_circulation"]).max()
-        assert scale > 0
-        assert np.abs(r["total_circulation"]).max() <= 1e-12 * scale
+        assert_kelvin_every_step(spec)
 
 
 @functools.cache
