@@ -147,8 +147,9 @@ def linear_theory_section() -> list[str]:
         "",
         "Towed wave swimmer, A* = 0.005 (the linear limit), L = 1 m, f = 1 Hz, U = omega L / sigma, 12",
         "periods; relative error of the period-mean pressure thrust / the lateral-force amplitude against",
-        "linear theory, and the first-order Richardson extrapolation 2 e(80) - e(40) (the panel method",
-        "converges at first order in 1/N):",
+        "linear theory, and the first-order Richardson extrapolation 2 e(80) - e(40) (right for the node",
+        "lattice, which converges at first order in 1/N; the default quarter lattice converges faster, and",
+        "at A* = 0.005 its errors also hold the finite amplitude's part: 'Body lattice study'):",
         "",
         "| sigma | linear thrust [N/m] | 20 panels, T/40 | 40, T/80 | 80, T/160 | extrapolated |",
         "|---|---|---|---|---|---|",
@@ -230,8 +231,20 @@ def machine() -> str:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--out", type=Path, default=Path("docs/BENCHMARKS.md"))
+    p.add_argument(
+        "--model-only",
+        action="store_true",
+        help="measure only the model's sections and replace them in --out (the rest is kept)",
+    )
     args = p.parse_args()
     t_start = time.perf_counter()
+    if args.model_only:
+        from mdsection import replace_section, sections
+
+        for heading, body in sections("\n".join(model_sections())).items():
+            replace_section(args.out, heading, body.split("\n") + [""])
+        print(f"updated the model's sections of {args.out}")
+        return 0
     lines = [
         "# Benchmarks",
         "",
@@ -240,7 +253,38 @@ def main() -> int:
         f"Machine: {machine()}.",
         "Timings are medians in one process after JIT compilation, single-threaded.",
         "",
+        *model_sections(),
+    ]
+    from service_load import service_section
+
+    lines += ["", *service_section()]
+    print("\n".join(lines[-6:]), flush=True)
+    from numerics_study import section as numerics_section
+
+    lines += ["", *numerics_section()]
+    lines += ["", f"Whole report: {time.perf_counter() - t_start:.0f} s.", ""]
+    # Sections other scripts own (the FMU, the scale model, the scale-out run) are kept as they are.
+    from mdsection import foreign_sections
+
+    kept = foreign_sections(args.out, lines)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines + [s + "\n" for s in kept]))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def model_sections() -> list[str]:
+    """The sections that measure the model (its kernels, a default case, the resolution study, the
+    linear limit), each headed by its commit and machine: what a change of the model moves."""
+    from flexswim.fmu import __version__
+    from mdsection import git_commit
+
+    lines = [
         "## Hydrodynamic core",
+        "",
+        f"`python bench/run.py --model-only --out docs/BENCHMARKS.md`, "
+        f"{dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC, commit {git_commit()}, model {__version__}; "
+        f"{machine()}.",
         "",
         "| quantity | value | target |",
         "|---|---|---|",
@@ -299,22 +343,7 @@ def main() -> int:
     )
     lines += ["", *linear_theory_section()]
     print("\n".join(lines[-12:]), flush=True)
-    from service_load import service_section
-
-    lines += ["", *service_section()]
-    print("\n".join(lines[-6:]), flush=True)
-    from numerics_study import section as numerics_section
-
-    lines += ["", *numerics_section()]
-    lines += ["", f"Whole report: {time.perf_counter() - t_start:.0f} s.", ""]
-    # Sections other scripts own (the FMU, the scale model, the scale-out run) are kept as they are.
-    from mdsection import foreign_sections
-
-    kept = foreign_sections(args.out, lines)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines + [s + "\n" for s in kept]))
-    print(f"wrote {args.out}")
-    return 0
+    return lines
 
 
 if __name__ == "__main__":
