@@ -22,6 +22,9 @@ host's debug-logging setting) and on stderr; the instance stays usable and the h
 error naming the call. pythonfmu 0.7 itself can only return fmi2Fatal for a Python exception; the
 FMU's binary is a status front over it (``status_shim.c``, compiled by ``build.build_fmu``).
 The FMU state (get/set and serialize) holds the whole Simulation, so a restored FMU replays exactly.
+It is bytes in a versioned, typed format that cannot run code (``flexswim_model/snapshot.py``: a JSON
+header and raw arrays); a state this FMU did not write is refused in fmi2SetFMUstate with fmi2Error
+and the reason logged, and the instance stays as it was.
 """
 
 from __future__ import annotations

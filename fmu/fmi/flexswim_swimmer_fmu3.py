@@ -6,6 +6,9 @@ steps, ramped inputs, period means. Differences from FMI 2.0: a refused input or
 makes ``fmi3DoStep`` return fmi3Error (pythonfmu3 passes a step status through), an invalid parameter
 or a fixed parameter set after initialisation fails the call with fmi3Fatal; the reason is logged
 and printed to stderr either way, and the host survives. The independent variable is ``time`` [s].
+The FMU state is the FMI 2.0 slave's typed format (``snapshot.py``, no pickle); a state this FMU did
+not write is refused in fmi3SetFMUState (fmi3Fatal, as pythonfmu3 reports any refusal outside a step;
+the instance stays as it was and usable).
 """
 
 from __future__ import annotations

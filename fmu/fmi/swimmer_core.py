@@ -9,14 +9,13 @@ the resources beside the slave and is loaded under a private name (see the slave
 
 from __future__ import annotations
 
-import copy
 import functools
 import hashlib
 import importlib
 import importlib.util
+import json
 import math
 import os
-import pickle
 import shutil
 import sys
 import tempfile
@@ -101,12 +100,14 @@ MODEL_PACKAGE = _model_package()
 _schema = importlib.import_module(f"{MODEL_PACKAGE}.schema")
 _simulation = importlib.import_module(f"{MODEL_PACKAGE}.simulation")
 _judge = importlib.import_module(f"{MODEL_PACKAGE}.judge")
+_snapshot = importlib.import_module(f"{MODEL_PACKAGE}.snapshot")
 Body, Drag, Fluid, Numerics = _schema.Body, _schema.Drag, _schema.Fluid, _schema.Numerics
 Spec, TowedMotion, WaveGait = _schema.Spec, _schema.TowedMotion, _schema.WaveGait
 MAX_A_STAR = _schema.MAX_A_STAR
 format_validation_error = _schema.format_validation_error
 Simulation, SimulationFailed = _simulation.Simulation, _simulation.SimulationFailed
 SteadyJudge, MIN_PERIODS = _judge.SteadyJudge, _judge.MIN_PERIODS
+StateError = _snapshot.StateError
 
 # FMU variable -> (spec section, schema model, schema field). The FMU's names, units, start values,
 # bounds and descriptions are read from these fields.
@@ -182,7 +183,9 @@ BASE_UNITS = {
 }
 
 FREQUENCY_RAMP_PERIODS = 1.0  # a new frequency input is reached over this many (new) beat periods
-STATE_KEY = "__simulation__"
+# A saved state's values besides the variables and the Simulation: name -> kind.
+SLAVE_STATE = {"start_time": "real", "t_comm": "real", "targets": "inputs", "initialized": "boolean"}
+VALUE_TYPES = {"real": float, "integer": int, "string": str, "boolean": bool, "inputs": dict}
 
 
 class FMUError(RuntimeError):
@@ -207,7 +210,7 @@ def keep_alive_through_pythonfmu_cleanup(slave: Any) -> None:
 
 # The slave methods pythonfmu (FMI 2.0) and pythonfmu3 (FMI 3.0) call on the instance. The static
 # state (de)serialisers are called on the class: an exception there cannot be balanced (no instance),
-# so they are kept to pickle calls on states this FMU made.
+# so they only pass bytes through and cannot raise (the state is encoded and checked on the instance).
 ENTRY_POINTS = (
     "setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
     "terminate", "reset", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
@@ -542,34 +545,98 @@ class SwimmerLogic:
     def _refuse_fixed(self, vrs: list[int]) -> None:
         self.refuse_fixed([self.fixed_refs[vr] for vr in vrs if vr in self.fixed_refs])
 
-    # -- FMU state: the registered variables plus the whole hidden Simulation ------------------------
-    # (pythonfmu's and pythonfmu3's state hooks have the same names; this mixin precedes the slave
-    # base class, so super() is that base.)
-    def _get_fmu_state(self) -> dict[str, Any]:
-        state = super()._get_fmu_state()
-        state[STATE_KEY] = self.hidden_state()
+    # -- FMU state: the registered variables, the slave's own values and the whole Simulation, as
+    # bytes in the model's typed format (snapshot.py: JSON and raw arrays; loading runs no stored
+    # code). pythonfmu's and pythonfmu3's state hooks have the same names.
+    def _get_fmu_state(self) -> bytes:
+        """The state as bytes (the deserialiser and SetFMUstate take the same); refused (fmiError)
+        if it holds a non-finite value, which could not be restored."""
+        kinds = self._variable_kinds()
+        extra = {
+            "variables": {
+                var.name: VALUE_TYPES[kinds[var.name]](getattr(self, var.name)) for var in self.vars.values()
+            },
+            "slave": {
+                "start_time": float(self.start_time),
+                "t_comm": float(self.t_comm),
+                "targets": {k: float(v) for k, v in self.targets.items()},
+                "initialized": bool(self.initialized),
+            },
+        }
+        try:
+            return _snapshot.dump(self.sim, self.state_interface(), extra)
+        except StateError as exc:
+            self.fail(f"the FMU state cannot be saved: {exc}")
+
+    def _set_fmu_state(self, state: object) -> None:
+        """Restore a state from _get_fmu_state or the deserialiser, all checked before anything
+        changes: a refusal (fmiError, the reason logged) leaves the instance as it was."""
+        try:
+            sim, extra = _snapshot.load(state, self.state_interface())
+            values, slave = self._checked_extra(extra)
+            if slave["initialized"] != (sim is not None):
+                raise StateError("initialised without a simulation, or the reverse")
+        except StateError as exc:
+            self.fail(f"FMU state refused: {exc}")
+        for name, value in values.items():
+            setattr(self, name, value)
+        self.sim, self.start_time, self.t_comm = sim, slave["start_time"], slave["t_comm"]
+        self.targets, self.initialized = dict(slave["targets"]), slave["initialized"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: object) -> bytes:
+        # The state is already bytes (_get_fmu_state). Called on the class: it must never raise.
+        return state if isinstance(state, bytes) else b""
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> bytes:
+        # Called on the class, where an exception cannot be balanced: no parsing here. The bytes
+        # are checked in _set_fmu_state, on the instance, where a refusal is an fmiError.
         return state
 
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        state = dict(state)
-        hidden = state.pop(STATE_KEY)
-        super()._set_fmu_state(state)
-        self.restore_hidden_state(hidden)
+    def _variable_kinds(self) -> dict[str, str]:
+        """Kind (real, integer, string) of every registered variable (FMI 3.0's time: real)."""
+        kinds = {v["name"]: v["kind"] for v in self.variables()}
+        return {var.name: kinds.get(var.name, "real") for var in self.vars.values()}
 
-    @staticmethod
-    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    def state_interface(self) -> str:
+        """SHA-256 of what a saved state must match: the FMU's variables, the spec's schema and the
+        state's layout (snapshot.LAYOUT). Two builds of one model version share it; FMI 2.0 and 3.0
+        do not (3.0 has ``time``)."""
+        cls = type(self)
+        if "_state_interface_hash" not in cls.__dict__:
+            kinds = self._variable_kinds()
+            described = {
+                "variables": [
+                    [var.name, kinds[var.name], getattr(var.causality, "name", str(var.causality))]
+                    for var in self.vars.values()
+                ],
+                "spec": Spec.model_json_schema(),
+                "layout": _snapshot.layout_description(),
+                "slave": SLAVE_STATE,
+            }
+            text = json.dumps(described, sort_keys=True)
+            cls._state_interface_hash = hashlib.sha256(text.encode()).hexdigest()
+        return cls._state_interface_hash
 
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
-        # pickle: load only states this FMU serialized (a pickle can run code).
-        return pickle.loads(state)
-
-    def hidden_state(self) -> tuple:
-        hidden = copy.deepcopy((self.sim, self.start_time, self.t_comm, dict(self.targets), self.initialized))
-        return hidden
-
-    def restore_hidden_state(self, hidden: tuple) -> None:
-        # A copy: the same state may be restored more than once.
-        sim, self.start_time, self.t_comm, targets, self.initialized = copy.deepcopy(hidden)
-        self.sim, self.targets = sim, targets
+    def _checked_extra(self, extra: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The variables' values and the slave's own from a loaded state (StateError if any is
+        missing, unknown or of another type)."""
+        if set(extra) != {"variables", "slave"}:
+            raise StateError(f"holds {sorted(extra)}, not the variables and the slave's values")
+        values, slave = extra["variables"], extra["slave"]
+        kinds = self._variable_kinds()
+        if not isinstance(values, dict) or set(values) != set(kinds):
+            raise StateError("its variables are not this FMU's")
+        for name, value in values.items():
+            if type(value) is not VALUE_TYPES[kinds[name]]:
+                raise StateError(f"variable {name}: a {type(value).__name__}, the FMU has a {kinds[name]}")
+        if not isinstance(slave, dict) or set(slave) != set(SLAVE_STATE):
+            raise StateError("the slave's values are not this FMU's")
+        for name, kind in SLAVE_STATE.items():
+            if type(slave[name]) is not VALUE_TYPES[kind]:
+                raise StateError(f"{name}: a {type(slave[name]).__name__}, the FMU has a {kind}")
+        targets = slave["targets"]
+        if set(targets) != set(INPUTS) or any(type(v) is not float for v in targets.values()):
+            raise StateError("targets: not one real per input")
+        return values, slave
