@@ -9,8 +9,17 @@ package) the host has imported. The model core is copied once per machine to a s
 per-content folder (``swimmer_core.cache_root``), so numba compiles its kernels once, not in every
 process (FLEXSWIM_FMU_STABLE_COPY=0 in the host's environment turns the copy off).
 The host's Python needs numpy, scipy, numba, pydantic and pythonfmu (FMI 2.0) or pythonfmu3 (FMI
-3.0). The studies (sweeps, fits, figures) are not bundled. Builds are not reproducible: pythonfmu
-writes a fresh GUID and date each time.
+3.0). The studies (sweeps, fits, figures) are not bundled.
+
+Reproducible builds: two builds of the same sources with the same pythonfmu and compiler are
+byte-identical. pythonfmu writes a fresh GUID (FMI 3.0: instantiationToken) and the current date
+into the model description and the files' times into the archive; the build replaces the GUID by
+one derived from the model version and the model description without GUID and date
+(:func:`fmu_guid`), the date by $SOURCE_DATE_EPOCH if set, else 1980-01-01 (the archive's earliest),
+and rewrites the archive with its entries sorted, that one time stamp and fixed permissions
+(:func:`make_reproducible`), stored uncompressed as pythonfmu stores them (a deflated archive would
+also depend on the machine's zlib). The status front compiles to the same bytes from the same
+source with the same compiler (it is compiled from its own folder, so no path enters it).
 
 FMI 2.0 status front (``status_shim.c``): pythonfmu 0.7's wrapper reports every refusal as
 fmi2Fatal and sends error messages to the host only under debug logging. The build compiles a
@@ -24,12 +33,17 @@ still go to stderr).
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import shlex
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
+import time
+import uuid
 import warnings
 import zipfile
 from pathlib import Path
@@ -93,8 +107,65 @@ def build_fmu(out: str | Path = ".", fmi: int = 2) -> Path:
                 del sys.modules[name]
         if fmi == 2:
             _front_with_status_shim(Path(path), Path(tmp))
+        make_reproducible(Path(path))
         shutil.move(path, out)
     return out
+
+
+# uuid5 namespace of the Swimmer FMU's GUIDs (any fixed UUID: this one is uuid5(NAMESPACE_DNS, ...)).
+GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_DNS, "fmu.flexswim")
+IDENTITY = re.compile(rb'\b(guid|instantiationToken|generationDateAndTime)="[^"]*"')
+ZIP_EPOCH = 315532800  # 1980-01-01T00:00:00Z, the earliest time a zip entry can hold
+
+
+def source_date_epoch() -> int:
+    """The build's time (s since 1970, UTC): $SOURCE_DATE_EPOCH if set (reproducible-builds.org),
+    else 1980-01-01. ValueError if it is set to something other than a whole number >= 0."""
+    text = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if not text:
+        return ZIP_EPOCH
+    if not text.isdigit():
+        raise ValueError(f"SOURCE_DATE_EPOCH = {text!r}: must be a whole number of seconds >= 0")
+    return int(text)
+
+
+def fmu_guid(model_description: bytes) -> str:
+    """The GUID (FMI 3.0: instantiationToken) of a model description: uuid5 of the model version
+    and the SHA-256 of the description with its GUID and date blanked. The same interface (variables,
+    units, capabilities, generation tool, model version) gives the same GUID; any change, another."""
+    blanked = IDENTITY.sub(rb'\1=""', model_description)
+    digest = hashlib.sha256(blanked).hexdigest()
+    return str(uuid.uuid5(GUID_NAMESPACE, f"flexswim {model.__version__} {digest}"))
+
+
+def make_reproducible(fmu: Path) -> None:
+    """Rewrite the FMU in place so that its bytes depend on its content only: the model
+    description's GUID from :func:`fmu_guid` and its date from :func:`source_date_epoch`; entries
+    sorted by name, each with that time (not before 1980), mode 0644 (binaries 0755), made on Unix,
+    stored."""
+    with zipfile.ZipFile(fmu) as src:
+        entries = {info.filename: src.read(info) for info in src.infolist() if not info.is_dir()}
+    epoch = source_date_epoch()
+    xml = entries["modelDescription.xml"]
+    if len(IDENTITY.findall(xml)) != 2:
+        raise RuntimeError("the model description does not hold one GUID and one date, as pythonfmu writes")
+    guid = fmu_guid(xml).encode()
+    date = time.strftime("%Y-%m-%dT%H:%M:%S+00:00", time.gmtime(epoch)).encode()
+
+    def identity(match: re.Match[bytes]) -> bytes:
+        return match[1] + b'="' + (date if match[1] == b"generationDateAndTime" else guid) + b'"'
+
+    entries["modelDescription.xml"] = IDENTITY.sub(identity, xml)
+    stamp = time.gmtime(max(epoch, ZIP_EPOCH))[:6]
+    rewritten = fmu.with_suffix(".reproducible")
+    with zipfile.ZipFile(rewritten, "w", zipfile.ZIP_STORED) as dst:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=stamp)
+            info.create_system = 3  # Unix, so that the mode below is read
+            mode = 0o755 if name.startswith("binaries/") else 0o644
+            info.external_attr = (stat.S_IFREG | mode) << 16
+            dst.writestr(info, entries[name])
+    rewritten.replace(fmu)
 
 
 SHIM_SOURCE = "status_shim.c"
@@ -105,8 +176,9 @@ def compile_status_shim(dest: Path) -> Path:
     source = Path(__file__).resolve().parent / SHIM_SOURCE
     compiler = shlex.split(os.environ.get("CC") or "cc")
     flags = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden"]
-    cmd = [*compiler, *flags, "-o", str(dest), str(source), "-ldl", "-lpthread"]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    # Run in the source's folder with its bare name: no path of this machine enters the binary.
+    cmd = [*compiler, *flags, "-o", str(Path(dest).resolve()), SHIM_SOURCE, "-ldl", "-lpthread"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=source.parent)
     return dest
 
 

@@ -117,6 +117,7 @@ class Swimmer(Fmi2Slave):
     """Self-propelled (or towed) flexible swimmer, 2D unsteady panel method."""
 
     author = "flexswim"
+    version = core.MODEL_VERSION  # the model description's version: the model core's
     description = "Self-propelled flexible swimmer: 2D unsteady panel method with a free vortex wake"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.25)
     ERROR = Fmi2Status.error

@@ -96,6 +96,7 @@ class Swimmer(core.SwimmerLogic, Fmi3Slave):
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
         self.author = "flexswim"
+        self.version = core.MODEL_VERSION  # the model description's version: the model core's
         self.description = "Self-propelled flexible swimmer: 2D unsteady panel method with a free vortex wake"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.25)
         self.init_values()  # every value first: registering a variable reads its start value

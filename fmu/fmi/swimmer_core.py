@@ -97,6 +97,7 @@ def _model_package() -> str:
 
 
 MODEL_PACKAGE = _model_package()
+MODEL_VERSION: str = importlib.import_module(MODEL_PACKAGE).__version__
 _schema = importlib.import_module(f"{MODEL_PACKAGE}.schema")
 _simulation = importlib.import_module(f"{MODEL_PACKAGE}.simulation")
 _judge = importlib.import_module(f"{MODEL_PACKAGE}.judge")
