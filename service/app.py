@@ -24,7 +24,7 @@ from flexswim.fmu import __version__
 
 from . import problems
 from .intake import Intake
-from .routes import events, figures, health, jobs
+from .routes import events, figures, health, jobs, web
 from .runner import Runner
 from .runner_process import RunnerProcess
 from .settings import Settings
@@ -73,7 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         swagger_ui_parameters={"validatorUrl": None},
     )
     app.state.settings = settings or Settings()
-    for module in (health, jobs, events, figures):
+    for module in (health, jobs, events, figures, web):
         app.include_router(module.router)
     # FastAPI's documented way to extend its document: replace the app's openapi method.
     app.openapi = partial(problems.openapi, app)  # type: ignore[method-assign]

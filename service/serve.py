@@ -87,7 +87,9 @@ def serving_line(sock: socket.socket) -> str:
     """The line `flexswim serve` prints first: the address it serves, as a URL to open."""
     host, port = sock.getsockname()[:2]
     shown = f"[{host}]" if ":" in host else host
-    return f"flexswim: serving on http://{shown}:{port} (API docs at http://{shown}:{port}/docs)"
+    return (
+        f"flexswim: serving on http://{shown}:{port} (the web page; API docs at http://{shown}:{port}/docs)"
+    )
 
 
 def serve(settings: Settings, sock: socket.socket) -> None:

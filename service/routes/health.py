@@ -1,22 +1,15 @@
-"""GET / (to the API's docs), GET /healthz (the service, its Dask cluster and its store) and
+"""GET /healthz (the service, its Dask cluster and its store) and
 GET /v1/presets (the named sweeps)."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter
-from fastapi.responses import RedirectResponse
 from flexswim.fmu import __version__
 from flexswim.fmu.studies.presets import PRESETS, preset_cases
 
 from ..deps import RunnerDep, StoreDep
 
 router = APIRouter()
-
-
-@router.get("/", include_in_schema=False)
-def root() -> RedirectResponse:
-    """A browser opening the service's address gets the API's interactive docs (307 to /docs)."""
-    return RedirectResponse("/docs", status_code=307)
 
 
 @router.get("/healthz")

@@ -30,11 +30,11 @@ def server(tmp_path_factory):
         yield http
 
 
-def test_the_root_sends_a_browser_to_the_api_docs(server):
-    # GET / was 404: a browser opening the service's address found nothing.
+def test_the_root_is_the_web_page_with_a_link_to_the_api_docs(server):
+    # GET / was 404, then a redirect to /docs; it is now the web page (tests/service/test_web.py).
     r = server.get("/", follow_redirects=False)
-    assert r.status_code == 307 and r.headers["location"] == "/docs"
-    assert server.get("/", follow_redirects=True).status_code == 200
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    assert '<script type="module" src="/web/app.js">' in r.text and 'href="/docs"' in r.text
 
 
 def test_simulation_job_succeeds_with_result_fields(server):
