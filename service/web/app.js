@@ -350,7 +350,9 @@ function showProblem(form, problem, prefix, fallbackId) {
     }
   }
   const slot = byId(fallbackId);
-  slot.textContent = unplaced.length ? unplaced.join(" ") : `The service refused the job: ${problem.detail}`;
+  slot.textContent = unplaced.length
+    ? `The service refused the job: ${unplaced.join(" ")}`
+    : `The service refused the job: ${errors.length === 1 ? "see the message at its field" : `see the ${errors.length} messages at their fields`}, marked in red.`;
   (first || slot).focus?.();
 }
 
