@@ -102,11 +102,13 @@ def _check_install(env_dir: Path, work: Path, full: bool) -> None:
             assert time.monotonic() < deadline, "the service did not become healthy"
             time.sleep(0.3)
         # The serve command says where it serves (it used to print only the Dask dashboard's URL), and
-        # a browser opening that address is sent to the API's docs.
+        # a browser opening that address gets the web page, whose assets the installed package holds.
         log.flush()
         assert f"flexswim: serving on http://127.0.0.1:{port}" in (work / "serve.log").read_text()
         root = httpx.get(f"http://127.0.0.1:{port}/", timeout=5)
-        assert root.status_code == 307 and root.headers["location"] == "/docs"
+        assert root.status_code == 200 and 'src="/web/app.js"' in root.text
+        for asset in ("app.js", "app.css", "icon.svg"):
+            assert httpx.get(f"http://127.0.0.1:{port}/web/{asset}", timeout=5).status_code == 200, asset
     finally:
         server.terminate()
         server.wait(timeout=30)
