@@ -6,14 +6,18 @@ module name in one process silently share the first one's code. The logic it sha
 the FMU as ``flexswim_swimmer_core.py`` and loaded under a private name.
 
 Variables (names, units, start values, bounds and descriptions come from the model's schema):
-inputs ``amplitude`` [m], ``frequency`` [Hz], ``cp`` [1], ``alpha`` [1], changed between steps
-(a new frequency or amplitude is reached along a half-cosine ramp over one beat period);
+inputs ``amplitude`` [m], ``frequency`` [Hz], ``cp`` [1], ``alpha`` [1], ``heave`` [m], changed
+between steps (a new frequency or amplitude is reached along a half-cosine ramp over one beat period);
 fixed parameters ``length``, ``mass``, ``density``, ``viscosity``, ``epsilon``, ``wavelength``
-(0 = one body length), ``panels``, ``steps_per_period``, ``motion`` ("free" or "towed") and
-``towed_speed``; outputs: instantaneous ``thrust``, ``lateral_force``, ``drag`` [N/m], ``U``, ``V``
-[m/s], ``x``, ``y`` [m] interpolated to the communication point; over the last beat period
-``U_mean`` [m/s], ``thrust_mean`` [N/m] and from them St = f A / |U_mean|, Re = |U_mean| L / nu,
-Sw = 2 pi f A L / nu; ``residual`` and ``steady`` (0/1).
+(0 = one body length), ``panels``, ``steps_per_period``, ``motion`` ("free" or "towed"),
+``towed_speed``, ``lattice``, ``gait`` ("wave" or "heave_pitch") and the plate's ``pitch``,
+``phase`` [deg] and ``pivot``; a gait uses its own variables only (``swimmer_core``'s docstring:
+amplitude, wavelength and epsilon for the wave, heave, pitch, phase and pivot for the plate; the
+other gait's must keep their start values); outputs: instantaneous ``thrust``, ``lateral_force``,
+``drag`` [N/m], ``U``, ``V`` [m/s], ``x``, ``y`` [m] interpolated to the communication point; over
+the last beat period ``U_mean`` [m/s], ``thrust_mean`` [N/m] and from them St = f A / |U_mean|,
+Re = |U_mean| L / nu, Sw = 2 pi f A L / nu (A the tail's peak-to-peak excursion); ``residual`` and
+``steady`` (0/1).
 
 Errors: an invalid parameter, an invalid input, a numerical failure or a fixed parameter set after
 initialisation fails the call with fmi2Error and the reason in the log (status error, whatever the
@@ -178,7 +182,7 @@ class Swimmer(Fmi2Slave):
 
     def get_real(self, vrs: list[int]) -> list[float]:
         if not self.initialized:  # Sw, St, Re follow the parameters set so far
-            self._update_numbers(self.amplitude, self.frequency, 0.0)
+            self.update_numbers_before_initialisation()
         return super().get_real(vrs)
 
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None):

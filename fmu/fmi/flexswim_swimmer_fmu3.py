@@ -146,7 +146,7 @@ class Swimmer(core.SwimmerLogic, Fmi3Slave):
 
     def get_float64(self, vrs: list[int]) -> list[float]:
         if not self.initialized:  # Sw, St, Re follow the parameters set so far
-            self._update_numbers(self.amplitude, self.frequency, 0.0)
+            self.update_numbers_before_initialisation()
         return super().get_float64(vrs)
 
     def setup_experiment(self, start_time: float):

@@ -5,6 +5,22 @@ variables from the schema, and holds the co-simulation logic as a mixin (:class:
 exact communication steps (the solver keeps its dt; outputs interpolated at the communication
 point), ramped inputs, period means, refusals with a reason. Inside a built FMU this file lies in
 the resources beside the slave and is loaded under a private name (see the slaves).
+
+Gaits. The fixed string parameter ``gait`` (a structural parameter: it chooses which variables the
+model uses) selects the schema's gait: ``"wave"`` (the default) or ``"heave_pitch"``, a rigid plate
+of chord ``length``. Each gait's variables are those its schema model has (``GAITS``):
+- wave: inputs ``amplitude`` [m] and ``frequency`` [Hz]; parameters ``wavelength``, ``epsilon``;
+- heave_pitch: inputs ``heave`` [m] (h0, ramped like the wave's amplitude) and ``frequency`` [Hz];
+  parameters ``pitch`` [deg], ``phase`` [deg] and ``pivot`` [1].
+Heave and frequency are continuous inputs because the model's Simulation takes them between steps
+(``set_inputs``: the gait's amplitude input, here h0, and the frequency, both ramped so that the
+plate's motion stays smooth); the pitch amplitude, phase and pivot are fixed parameters because
+the Simulation has no input or ramp for them (a jump in pitch would make the plate jump).
+The other gait's variables have no effect, so a value other than their start value is refused:
+at initialisation (fmiError, "invalid parameter") and, for an input, at the next doStep
+(fmiError, "input rejected"), the reason naming the variable and the gait's own variables. The
+outputs are the same for both gaits; St and Sw use the tail's peak-to-peak excursion A (the
+wave's amplitude, the plate's trailing-edge excursion), as the model's results do.
 """
 
 from __future__ import annotations
@@ -102,21 +118,25 @@ _schema = importlib.import_module(f"{MODEL_PACKAGE}.schema")
 _simulation = importlib.import_module(f"{MODEL_PACKAGE}.simulation")
 _judge = importlib.import_module(f"{MODEL_PACKAGE}.judge")
 _snapshot = importlib.import_module(f"{MODEL_PACKAGE}.snapshot")
+_gaits = importlib.import_module(f"{MODEL_PACKAGE}.gaits")
 Body, Drag, Fluid, Numerics = _schema.Body, _schema.Drag, _schema.Fluid, _schema.Numerics
 Spec, TowedMotion, WaveGait = _schema.Spec, _schema.TowedMotion, _schema.WaveGait
-MAX_A_STAR = _schema.MAX_A_STAR
+HeavePitchGait = _schema.HeavePitchGait
+MAX_A_STAR, MAX_HEAVE_OVER_CHORD = _schema.MAX_A_STAR, _schema.MAX_HEAVE_OVER_CHORD
 format_validation_error = _schema.format_validation_error
 Simulation, SimulationFailed = _simulation.Simulation, _simulation.SimulationFailed
 SteadyJudge, MIN_PERIODS = _judge.SteadyJudge, _judge.MIN_PERIODS
 StateError = _snapshot.StateError
 
 # FMU variable -> (spec section, schema model, schema field). The FMU's names, units, start values,
-# bounds and descriptions are read from these fields.
+# bounds and descriptions are read from these fields. A variable of the gait section belongs to the
+# gaits whose schema model has its field (frequency: both; see GAITS).
 INPUTS = {
     "amplitude": ("gait", WaveGait, "amplitude"),
     "frequency": ("gait", WaveGait, "frequency"),
     "cp": ("drag", Drag, "cp"),
     "alpha": ("drag", Drag, "alpha"),
+    "heave": ("gait", HeavePitchGait, "heave"),
 }
 PARAMETERS = {
     "length": ("body", Body, "length"),
@@ -128,7 +148,13 @@ PARAMETERS = {
     "panels": ("numerics", Numerics, "panels"),
     "steps_per_period": ("numerics", Numerics, "steps_per_period"),
     "towed_speed": ("motion", TowedMotion, "speed"),
+    "pitch": ("gait", HeavePitchGait, "pitch"),
+    "phase": ("gait", HeavePitchGait, "phase"),
+    "pivot": ("gait", HeavePitchGait, "pivot"),
 }
+# The gaits the structural parameter ``gait`` selects: name -> (schema model, the FMU input that is
+# the model's amplitude input: Simulation.set_inputs(amplitude=...) is a wave's A, a plate's h0).
+GAITS = {"wave": (WaveGait, "amplitude"), "heave_pitch": (HeavePitchGait, "heave")}
 MOTION_MODES = ("free", "towed")
 LATTICES: tuple[str, ...] = get_args(Numerics.model_fields["lattice"].annotation)
 # The string parameters: name -> (allowed values, default, description).
@@ -139,8 +165,44 @@ CHOICES: dict[str, tuple[tuple[str, ...], str, str | None]] = {
         Numerics.model_fields["lattice"].default,
         Numerics.model_fields["lattice"].description,
     ),
+    "gait": (
+        tuple(GAITS),
+        "wave",
+        "gait: 'wave' (travelling wave: amplitude, frequency, wavelength, epsilon) or 'heave_pitch' "
+        "(rigid plate: heave, frequency, pitch, phase, pivot); the other gait's variables must keep "
+        "their start values",
+    ),
 }
 FIXED = (*PARAMETERS, *CHOICES)
+
+
+def gaits_of(name: str) -> tuple[str, ...]:
+    """The gaits that use the FMU variable ``name`` (all of them for a variable outside the gait)."""
+    section, _model, field = {**INPUTS, **PARAMETERS}.get(name, ("", None, ""))
+    if section != "gait":
+        return tuple(GAITS)
+    return tuple(g for g, (model, _a) in GAITS.items() if field in model.model_fields)
+
+
+def start_value(name: str) -> Any:
+    """The start value of an input or parameter: its schema default (wavelength: 0, the schema's
+    null, one body length)."""
+    if name == "wavelength":
+        return 0.0
+    if name in CHOICES:
+        return CHOICES[name][1]
+    _section, model, field = {**INPUTS, **PARAMETERS}[name]
+    return model.model_fields[field].default
+
+
+@functools.lru_cache(maxsize=64)
+def plate_tail_excursion(length: float, heave: float, pitch: float, phase: float, pivot: float) -> float:
+    """Peak-to-peak excursion (m) of a heaving and pitching plate's trailing edge (angles in
+    degrees): the A of St = f A / U and Sw for this gait, as the model's results define it (the
+    trailing edge's shape does not depend on the lattice's stations, so one panel will do)."""
+    plate = _gaits.RigidPlate(length, heave, math.radians(pitch), math.radians(phase), pivot, 1)
+    return plate.tail_excursion()
+
 
 # Outputs are results, not schema fields: (unit, description). Instantaneous values are those of
 # the solution interpolated to the communication point; means are over the last beat period 1/f.
@@ -157,9 +219,13 @@ OUTPUTS = {
     **INSTANTANEOUS,
     "U_mean": ("m/s", "forward speed averaged over the last beat period (x(t) - x(t - 1/f)) f"),
     "thrust_mean": ("N/m", "thrust averaged over the last beat period"),
-    "St": ("1", "Strouhal number f A / |U_mean| (0 while U_mean = 0, where it is undefined)"),
+    "St": (
+        "1",
+        "Strouhal number f A / |U_mean| (0 while U_mean = 0, where it is undefined); A is the tail's "
+        "peak-to-peak excursion: the wave's amplitude, the plate's trailing-edge excursion",
+    ),
     "Re": ("1", "Reynolds number |U_mean| L / nu"),
-    "Sw": ("1", "swimming number 2 pi f A L / nu"),
+    "Sw": ("1", "swimming number 2 pi f A L / nu (A as in St)"),
     "residual": (
         "1",
         "estimated relative distance of U_mean from its steady value (1 until 3 periods have run)",
@@ -180,6 +246,7 @@ BASE_UNITS = {
     "kg/m": {"kg": 1, "m": -1},
     "kg/m3": {"kg": 1, "m": -3},
     "m2/s": {"m": 2, "s": -1},
+    "deg": {"rad": 1, "factor": math.pi / 180.0},
     "1": {},
 }
 
@@ -264,7 +331,7 @@ def _unit(info) -> str:
 def _spec_paths() -> dict[str, str]:
     """Spec path (as in validation messages) -> FMU variable name."""
     paths = {f"{section}.{field}": name for name, (section, _m, field) in {**INPUTS, **PARAMETERS}.items()}
-    return {**paths, "numerics.lattice": "lattice"}
+    return {**paths, "numerics.lattice": "lattice", "gait.type": "gait"}
 
 
 def _lagrange(t: np.ndarray, v: np.ndarray, at: float) -> float:
@@ -315,15 +382,12 @@ class SwimmerLogic:
         self.t_comm = 0.0  # model time of the last communication point (s from start_time)
         self.targets: dict[str, float] = {}  # input values last passed on to the model
         self.initialized = False
-        for name, (_s, model, field) in {**INPUTS, **PARAMETERS}.items():
-            setattr(self, name, model.model_fields[field].default)
-        self.wavelength = 0.0  # the schema's null: one body length
-        for name, (_allowed, default, _desc) in CHOICES.items():
-            setattr(self, name, default)
+        for name in (*INPUTS, *PARAMETERS, *CHOICES):
+            setattr(self, name, start_value(name))
         for name in OUTPUTS:
             setattr(self, name, 0.0)
         self.residual = 1.0  # not known yet
-        self._update_numbers(self.amplitude, self.frequency, 0.0)
+        self.update_numbers_before_initialisation()
 
     @staticmethod
     def variables() -> list[dict]:
@@ -337,11 +401,14 @@ class SwimmerLogic:
             if name == "wavelength":
                 desc += " (0 here)"
                 lo = 0.0
-            if name == "amplitude":
-                # The real limit is A* = amplitude / length <= 0.5, which FMI cannot state; checked
-                # at initialisation and at every change.
+            if name in ("amplitude", "heave"):
+                # The real limit is a ratio to the length (A* = amplitude / length <= 0.5), which FMI
+                # cannot state; checked at initialisation and at every change.
                 hi = None
-                desc += f"; amplitude / length at most {MAX_A_STAR:g}"
+                ratio = MAX_A_STAR if name == "amplitude" else MAX_HEAVE_OVER_CHORD
+                desc += f"; {name} / length at most {ratio:g}"
+            if len(gaits_of(name)) == 1:
+                desc += f" (gait = {gaits_of(name)[0]!r} only)"
             kind = "integer" if info.annotation is int else "real"
             causality = "input" if name in INPUTS else "parameter"
             out.append(
@@ -402,12 +469,13 @@ class SwimmerLogic:
 
     # -- life cycle ----------------------------------------------------------------------------------
     def spec(self) -> Spec:
-        """The Spec of the current parameters and inputs (pydantic ValidationError if invalid)."""
-        data: dict[str, dict] = {"gait": {"type": "wave"}}
+        """The Spec of the current parameters and inputs, with the variables of the chosen gait
+        (pydantic ValidationError if invalid)."""
+        data: dict[str, dict] = {"gait": {"type": self.gait}}
         for name, (section, _m, field) in {**INPUTS, **PARAMETERS}.items():
-            if section != "motion":
+            if section != "motion" and self.gait in gaits_of(name):
                 data.setdefault(section, {})[field] = getattr(self, name)
-        if data["gait"]["wavelength"] == 0.0:
+        if data["gait"].get("wavelength") == 0.0:
             data["gait"]["wavelength"] = None
         data["numerics"]["lattice"] = self.lattice
         data["motion"] = {"type": self.motion}
@@ -424,6 +492,7 @@ class SwimmerLogic:
                     f"invalid parameter: {name} = {getattr(self, name)!r}: allowed values are "
                     + " and ".join(repr(v) for v in allowed)
                 )
+        self._refuse_unused([*INPUTS, *PARAMETERS], "invalid parameter")
         try:
             self.sim = Simulation(self.spec(), frequency_ramp_periods=FREQUENCY_RAMP_PERIODS)
         except ValidationError as exc:
@@ -434,7 +503,7 @@ class SwimmerLogic:
         # Status ok: the host sees it only with debug logging on.
         self.log(
             f"initialised: {self.panels} panels, solver step dt = {self.sim.dt:.6g} s "
-            f"({self.steps_per_period} per beat period), motion {self.motion}",
+            f"({self.steps_per_period} per beat period), gait {self.gait}, motion {self.motion}",
             self.OK,
         )
 
@@ -477,15 +546,38 @@ class SwimmerLogic:
         self._update_outputs()
 
     def _take_inputs(self) -> None:
-        """Pass changed inputs to the model (validated on the whole spec; the model ramps them)."""
+        """Pass changed inputs to the model (validated on the whole spec; the model ramps them).
+        The input that is the gait's amplitude (a wave's amplitude, a plate's heave) is the model's
+        amplitude input; the other gait's inputs are refused unless at their start values."""
+        self._refuse_unused(list(INPUTS), "input rejected")
         changes = {k: getattr(self, k) for k in INPUTS if getattr(self, k) != self.targets[k]}
         if not changes:
             return
+        amplitude = GAITS[self.gait][1]
+        model = {("amplitude" if k == amplitude else k): v for k, v in changes.items()}
         try:
-            self.sim.set_inputs(**changes)
+            self.sim.set_inputs(**model)
         except (ValidationError, KeyError) as exc:
             self.fail(f"input rejected: {self._names(format_validation_error(exc))}")
         self.targets.update(changes)
+
+    def _refuse_unused(self, names: list[str], what: str) -> None:
+        """Refuse (FMUError) if a variable of the other gait does not hold its start value: it would
+        have no effect, which a host that set it would not expect."""
+        unused = [n for n in names if self.gait not in gaits_of(n) and getattr(self, n) != start_value(n)]
+        if unused:
+            used = ", ".join(n for n in (*INPUTS, *PARAMETERS) if gaits_of(n) == (self.gait,))
+            self.fail(
+                f"{what}: "
+                + ", ".join(f"{n} = {getattr(self, n)!r}" for n in unused)
+                + f": not a variable of gait = {self.gait!r} (its own are {used} and frequency), so "
+                + (
+                    "it must keep its start value "
+                    if len(unused) == 1
+                    else "they must keep their start values "
+                )
+                + ", ".join(f"{start_value(n)!r}" for n in unused)
+            )
 
     # -- outputs -------------------------------------------------------------------------------------
     def _update_outputs(self) -> None:
@@ -495,7 +587,9 @@ class SwimmerLogic:
             self.U, self.V = (float(v) for v in sim.velocity)
             self.x, self.y = (float(v) for v in sim.position)
             self.U_mean, self.residual, self.steady = self.U, 1.0, 0.0
-            self._update_numbers(sim.amplitude_at(sim.t)[0], sim.inputs.frequency, self.U_mean)
+            self._update_numbers(
+                self._excursion(sim.amplitude_at(sim.t)[0]), sim.inputs.frequency, self.U_mean
+            )
             return
         rec = sim.records()
         t, tc = rec["t"], self.t_comm
@@ -508,7 +602,7 @@ class SwimmerLogic:
             self.U_mean = (self.x - interpolate(t, rec["x"], a)) / (tc - a)
             self.thrust_mean = window_mean(t, rec["thrust"], a, tc)
         self._judge(rec, tc, T)
-        self._update_numbers(sim.amplitude_at(tc)[0], f, self.U_mean)
+        self._update_numbers(self._excursion(sim.amplitude_at(tc)[0]), f, self.U_mean)
 
     def _judge(self, rec: dict[str, np.ndarray], tc: float, T: float) -> None:
         """``residual`` and ``steady`` from the steady-state runner's judge, fed with the period means
@@ -532,7 +626,24 @@ class SwimmerLogic:
         self.residual = judge.residual
         self.steady = 1.0 if judge.steady else 0.0
 
+    def _excursion(self, amplitude: float) -> float:
+        """The tail's peak-to-peak excursion (m) at this amplitude input (m): a wave's A itself, a
+        plate's trailing-edge excursion at heave h0 = amplitude and the pitch parameters."""
+        if self.gait != "heave_pitch":
+            return amplitude
+        return plate_tail_excursion(self.length, amplitude, self.pitch, self.phase, self.pivot)
+
+    def update_numbers_before_initialisation(self) -> None:
+        """St, Re, Sw from the parameters and inputs set so far (U_mean = 0)."""
+        amplitude = getattr(self, GAITS.get(self.gait, GAITS["wave"])[1])
+        try:
+            excursion = self._excursion(amplitude)
+        except (ValueError, ArithmeticError):  # parameters not valid yet: refused at initialisation
+            excursion = amplitude
+        self._update_numbers(excursion, self.frequency, 0.0)
+
     def _update_numbers(self, amplitude: float, frequency: float, U_mean: float) -> None:
+        """St, Re, Sw from the tail's peak-to-peak excursion ``amplitude`` (m)."""
         L, nu = self.length, self.viscosity
         self.St = frequency * amplitude / abs(U_mean) if U_mean != 0.0 else 0.0
         self.Re = abs(U_mean) * L / nu

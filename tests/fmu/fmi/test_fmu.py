@@ -121,11 +121,12 @@ def test_model_description_validates_and_comes_from_the_schema(fmu_path):
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     assert md.defaultExperiment is not None
     var = {v.name: v for v in md.modelVariables}
-    assert {n for n, v in var.items() if v.causality == "input"} == {"amplitude", "frequency", "cp", "alpha"}
+    inputs = {"amplitude", "frequency", "cp", "alpha", "heave"}  # heave: gait = heave_pitch
+    assert {n for n, v in var.items() if v.causality == "input"} == inputs
     assert {n for n, v in var.items() if v.causality == "output"} == set(OUTPUTS)
     assert {n for n, v in var.items() if v.causality == "parameter"} == {
         "length", "mass", "density", "viscosity", "epsilon", "wavelength", "panels",
-        "steps_per_period", "motion", "towed_speed", "lattice",
+        "steps_per_period", "motion", "towed_speed", "lattice", "gait", "pitch", "phase", "pivot",
     }  # fmt: skip
     assert var["lattice"].start == "quarter" and var["lattice"].type == "String"
     from flexswim.fmu.model.schema import Body, Fluid, WaveGait
