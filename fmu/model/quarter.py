@@ -250,15 +250,53 @@ class QuarterFlow:
         return float(sol.gamma.sum()) + start + self.wake.total_circulation()
 
     def deformation_power(self, sol: FlowSolution, velocity: np.ndarray) -> float:
-        """Power the body spends on its deformation, W/m: - sum_j load_j n_j . (v_j - (U, V)) over the
-        elements (load_j: sol.panel_load, along the normal at the element's collocation point)."""
+        """Power the body spends on its deformation, W/m: P = -int Delta p w ds, w = n . (v - (U, V))
+        the spine's normal velocity relative to the reference point, with the lattice's pressure
+        jump Delta p = rho (d mu/dt + V d mu/ds) and junction load (quarter_solve.py), each where it
+        acts. mu is constant between the vortices (mu_k = -sum_{j <= k} Gamma_j behind vortex k), so
+        its rate weighs the integral of w over [s_k, s_(k+1)] (the last interval up to the edge):
+        Simpson over vortex, collocation point and next vortex (h/2 apart); on the last 3h/4, the
+        rule exact for quadratics through vortex, collocation point and edge, h (3 w_v + 9 w_c) / 16
+        (the edge's weight is 0). The Kutta-Joukowski load -rho V_k Gamma_k acts at vortex k, the
+        junction load at the edge. Zero at the start (nothing solved with a history)."""
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
             return 0.0
         body = self.committed_body
         nx, ny = self._normals(body)
-        c = slice(2, -1, 2)
-        return float(-(load * (nx[c] * (body.u[c] - velocity[0]) + ny[c] * (body.v[c] - velocity[1]))).sum())
+        w = nx * (body.u - velocity[0]) + ny * (body.v - velocity[1])
+        wv, wc = w[1:-1:2], w[2:-1:2]
+        h, rho, tangential = self.h, self.rho, sol.lagged_tangential(self.panels)
+        span = np.empty(self.panels)  # int of w over [s_k, s_(k+1)]
+        span[:-1] = h / 6.0 * (wv[:-1] + 4.0 * wc[:-1] + wv[1:])
+        span[-1] = h * (3.0 * wv[-1] + 9.0 * wc[-1]) / 16.0
+        mu_rate = self._mu_rate(load, sol.gamma, tangential)
+        kj = rho * tangential * sol.gamma  # minus the Kutta-Joukowski load at each vortex
+        junction = self._junction_load(body, sol, mu_rate, kj)
+        return float(-rho * (mu_rate @ span) + kj @ wv - junction * w[-1])
+
+    def _mu_rate(self, load: np.ndarray, gamma: np.ndarray, tangential: np.ndarray) -> np.ndarray:
+        """d mu_k/dt behind each vortex (m^2/s^2), exactly the solve's: its element loads hold
+        rho h d(mu_mean_k)/dt + ... with mu_mean_k = mu_(k-1)/4 + 3 mu_k/4 (mu_(-1) = 0), inverted."""
+        mean_rate = (load / self.rho + gamma * tangential) / self.h
+        rate = np.empty_like(mean_rate)
+        before = 0.0
+        for k, m in enumerate(mean_rate):
+            before = rate[k] = (4.0 * m - before) / 3.0
+        return rate
+
+    def _junction_load(
+        self, body: BodyState, sol: FlowSolution, mu_rate: np.ndarray, kj: np.ndarray
+    ) -> float:
+        """The junction load along the edge's normal (N/m): the pressure force less the lattice's
+        loads, the potential jump's rate against the normal, rho sum_k d mu_k/dt R(P_(k+1) - P_k)
+        (P_N the edge), and the Kutta-Joukowski loads -rho V_k Gamma_k n_k (quarter_solve.py)."""
+        nx, ny = self._normals(body)
+        xv, yv = self.vortices(body)
+        dx, dy = np.diff(np.append(xv, body.x[-1])), np.diff(np.append(yv, body.y[-1]))
+        fx = self.rho * float(mu_rate @ -dy) - float(kj @ nx[1:-1:2])
+        fy = self.rho * float(mu_rate @ dx) - float(kj @ ny[1:-1:2])
+        return float((sol.force_pressure[0] - fx) * nx[-1] + (sol.force_pressure[1] - fy) * ny[-1])
 
     # -- the shed sheet's history and the wake's lattice view ----------------------------------------
     def bound_circulation_at(self, lam: np.ndarray, lam_now: float) -> tuple[np.ndarray, np.ndarray]:
