@@ -504,7 +504,10 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
     ``thrust_coefficient`` and ``lift_coefficient_amplitude`` (on 0.5 rho U^2 L). Always
     ``periods = 0``, ``residual = 0.0`` and ``method = "linear"``; a spec without a self-propelled
     state (or a towed speed of 0) gives ``converged = False`` with the reason in ``failure``.
-    Extras: ``sigma``, ``thrust_pressure``, ``suction``, ``power``, ``wake_energy_flux``,
+    ``power`` is P of the module docstring (the mean power against the lateral pressure force, the
+    recoil's share included: it averages to zero), with its ``power_coefficient``,
+    ``cost_of_transport`` and, towed, ``froude_efficiency`` (results.CaseResult.build).
+    Extras: ``sigma``, ``thrust_pressure``, ``suction``, ``wake_energy_flux``,
     ``lateral_force_amplitude`` (N/m), ``V_amplitude`` (m/s, the reference point's lateral speed).
     """
     spec = _spec(spec)

@@ -34,6 +34,19 @@ class CaseResult(BaseModel):
         None, description="period-mean hydrodynamic force along the swimming direction [N/m]"
     )
     drag: float | None = Field(None, description="period-mean parasitic drag [N/m]")
+    power: float | None = Field(
+        None,
+        description="period-mean power the body spends on its deformation, "
+        "P = -<int delta_p n . (v - U_ref) ds> (docs/MODEL.md, Power) [W/m]",
+    )
+    power_coefficient: float | None = Field(
+        None, description="P / (0.5 rho U^3 L), U the mean speed (None unless U > 0); not the drag's C_P"
+    )
+    cost_of_transport: float | None = Field(
+        None,
+        description="P / (M U): energy spent per unit body mass and distance travelled (M: the mass per "
+        "span; None unless U > 0) [J/(kg m)]",
+    )
     periods: int | None = Field(None, description="beat periods simulated")
     converged: bool = Field(False, description="steady state reached within numerics.tolerance")
     residual: float | None = Field(None, description="last estimate of the relative distance to steady state")
@@ -45,6 +58,11 @@ class CaseResult(BaseModel):
     )
     lift_coefficient_amplitude: float | None = Field(
         None, description="towed runs: first-harmonic lateral force amplitude / (0.5 rho U^2 L)"
+    )
+    froude_efficiency: float | None = Field(
+        None,
+        description="towed runs: U thrust / P, thrust the result's (pressure, with suction when "
+        "numerics.leading_edge_suction); None unless P > 0",
     )
     V_amplitude: float | None = Field(None, description="half the peak-to-peak lateral speed [m/s]")
     averaged_periods: int | None = Field(None, description="periods the means are taken over")
@@ -71,14 +89,17 @@ class CaseResult(BaseModel):
         thrust: float | None = None,
         drag: float | None = None,
         lift_amplitude: float | None = None,
+        power: float | None = None,
         **extras: Any,
     ) -> CaseResult:
         """The result of a run of ``spec`` at beat ``frequency`` (Hz) and tail excursion ``amplitude``
         A (m, peak to peak): St = f A / U (None unless U > 0), Re = |U| L / nu, Sw = omega A L / nu,
         A* = A / L; for a towed run with U > 0 also thrust_coefficient = thrust / q and, from the
         lateral force's first-harmonic amplitude ``lift_amplitude`` (N/m),
-        lift_coefficient_amplitude = lift_amplitude / q, q = 0.5 rho U^2 L. A residual that is not
-        finite is None. ``extras``: further fields (method-specific diagnostics)."""
+        lift_coefficient_amplitude = lift_amplitude / q, q = 0.5 rho U^2 L. From the mean ``power`` P
+        (W/m): power_coefficient = P / (0.5 rho U^3 L) and cost_of_transport = P / (M U) (None unless
+        U > 0), and for a towed run froude_efficiency = U thrust / P (None unless P > 0). A residual
+        that is not finite is None. ``extras``: further fields (method-specific diagnostics)."""
         L, nu = spec.body.length, spec.fluid.viscosity
         fields: dict[str, Any] = {
             "St": None,
@@ -88,6 +109,9 @@ class CaseResult(BaseModel):
             "U": None,
             "thrust": None,
             "drag": None,
+            "power": None,
+            "power_coefficient": None,
+            "cost_of_transport": None,
             "periods": periods,
             "converged": bool(converged),
             "residual": residual if residual is not None and math.isfinite(residual) else None,
@@ -104,6 +128,8 @@ class CaseResult(BaseModel):
                 St=frequency * amplitude / U if U > 0 else None,
             )
         fields.update(extras)
+        if U is not None and power is not None:
+            fields.update(_power_fields(spec, U, thrust, power))
         if spec.motion.type == "towed" and U is not None and U > 0 and thrust is not None:
             q = 0.5 * spec.fluid.density * U * U * L
             fields["thrust_coefficient"] = thrust / q
@@ -121,9 +147,22 @@ class CaseResult(BaseModel):
         return self._simulation
 
 
+def _power_fields(spec: Spec, U: float, thrust: float | None, power: float) -> dict[str, Any]:
+    """power, power_coefficient and cost_of_transport (the last two None unless U > 0) and, for a
+    towed run with a thrust, froude_efficiency (None unless power > 0): CaseResult.build."""
+    L, rho, M = spec.body.length, spec.fluid.density, spec.body.mass
+    fields: dict[str, Any] = {"power": power}
+    if U > 0:
+        fields.update(power_coefficient=power / (0.5 * rho * U**3 * L), cost_of_transport=power / (M * U))
+    if spec.motion.type == "towed" and thrust is not None:
+        fields["froude_efficiency"] = U * thrust / power if power > 0 else None
+    return fields
+
+
 # The contract fields every result carries (a towed run adds TOWED_FIELDS); the rest are extras.
 RESULT_FIELDS = (
-    *("St", "Re", "Sw", "A_star", "U", "thrust", "drag", "periods", "converged", "residual"),
-    *("spec", "version"),
+    *("St", "Re", "Sw", "A_star", "U", "thrust", "drag"),
+    *("power", "power_coefficient", "cost_of_transport"),
+    *("periods", "converged", "residual", "spec", "version"),
 )
-TOWED_FIELDS = ("thrust_coefficient", "lift_coefficient_amplitude")
+TOWED_FIELDS = ("thrust_coefficient", "lift_coefficient_amplitude", "froude_efficiency")

@@ -97,6 +97,7 @@ def _at_rest(spec: Spec) -> CaseResult:
         U=0.0,
         thrust=0.0,
         drag=0.0,
+        power=0.0,
         note=AT_REST,
     )
 
@@ -250,6 +251,7 @@ def summarise(
             U=float(rec["U"][seg].mean()),
             thrust=float(rec["thrust"][seg].mean()),
             drag=float(rec["drag"][seg].mean()),
+            power=float(rec["power"][seg].mean()),
             averaged_periods=w,
             V_amplitude=0.5 * float(np.ptp(rec["V"][last])),
         )
