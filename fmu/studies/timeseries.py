@@ -12,24 +12,24 @@ steady-state runner's accelerated start (lowered axial mass, initial speed from 
 flexswim.fmu.model.steady) has that artificial start in its first rows.
 
 Power. ``power`` is the hydrodynamic power the body spends on its deformation: the rate of work of
-the body's pressure loads against its shape velocities relative to the reference point,
+the pressure jump on the body against its shape velocities relative to the reference point,
 
-    P = - sum_i  load_i n_i . (v_i - (U, V))        [W/m]
+    P = - int delta_p n . (v - (U, V)) ds        [W/m]
 
-(load_i: pressure jump times length of panel i along its normal n_i, the force on the body;
-v_i: the panel's velocity). Its period mean is the power the swimmer must supply, the P of linear
-theory's energy balance P = U (T_p + S) + E (flexswim.fmu.model.linear): the work of the force on
-the reference point's own motion, F . (U, V), is left out (it is exchanged with the body's kinetic
-energy and the parasitic drag). The Simulation records it with every sample
-(``Simulation.deformation_power``).
+(delta_p n: the fluid's force on the body per length). Its period mean is the power the swimmer
+must supply, the P of linear theory's energy balance P = U (T_p + S) + E (flexswim.fmu.model.linear):
+the work of the force on the reference point's own motion, F . (U, V), is left out (it is exchanged
+with the body's kinetic energy and the parasitic drag). The Simulation records it with every sample
+(``Simulation.deformation_power``); its period mean is the result's ``power`` (docs/MODEL.md, section
+3, "Power and efficiency").
 
-Its accuracy is only first order in 1/N, on both lattices: the element loads times the velocities
-at the collocation points. Measured against linear theory's P (towed wave, A* = 0.001, U = 1 m/s,
-T/40): -61, -29, -14, -7 % at 20, 40, 80, 160 elements of the quarter lattice (the node lattice:
-about the same); at A* = 0.05, U = 0.625 m/s: +35, +17, +7, +3 % (with the finite amplitude's share).
-The forces are second order on the quarter lattice; a power of the same order (the lattice's
-potential jump integrated exactly against the velocity, as the pressure force is against the normal)
-is still to be written.
+Its accuracy: second order in 1/N on the quarter lattice (the default), where each part of the
+lattice's pressure acts where its force does (QuarterFlow.deformation_power). Measured against linear
+theory's P (towed wave, A* = 0.001, T/(2N)): +1.7, +0.46, +0.11, +0.014 % at 20, 40, 80, 160
+elements (U = 1 m/s); +1.19, +0.28, +0.068, +0.017 % (U = 0.42 m/s). The node lattice's (each panel's
+load times the velocity at its collocation point) is first order: +10.5, +5.7, +3.2 % at 20, 40, 80
+panels (U = 0.42 m/s). At a finite amplitude the mean also carries its O(A*^2) departure from linear
+theory (about +1.1 % at A* = 0.04, U = 0.4 m/s).
 
 Files, by the extension of the path (:func:`format_of`):
 
@@ -68,7 +68,7 @@ SERIES_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("thrust", "N/m", "hydrodynamic force along +x (the swimming direction)"),
     ("lateral_force", "N/m", "hydrodynamic force along +y"),
     ("drag", "N/m", "parasitic drag, positive against forward motion"),
-    ("power", "W/m", "hydrodynamic power of the body's deformation, - sum load n . (v - (U, V))"),
+    ("power", "W/m", "hydrodynamic power of the body's deformation, - int delta_p n . (v - (U, V)) ds"),
 )
 COLUMNS = tuple(c[0] for c in SERIES_COLUMNS)
 UNITS = {name: unit for name, unit, _ in SERIES_COLUMNS}

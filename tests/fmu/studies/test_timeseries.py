@@ -90,8 +90,9 @@ def test_every_column_has_its_unit_in_both_files(both):
 def test_the_deformation_power_agrees_with_linear_theory_and_exceeds_the_thrust_power():
     # Towed slower than it would swim (0.4 m/s, A* = 0.04): thrust is positive, and the energy
     # balance P = U T + E (E > 0, the wake's energy) puts P above U T. The coarse panel run is
-    # 17 % above linear theory's P here (12 % at 30 panels, T/40); the total power including the
-    # reference point's motion, P - U T, would be 40 % below it: the bound tells the two apart.
+    # 2.9 % above linear theory's P here (1.3 % at 30 panels, T/40; 1.1 % at 60, T/80: the finite
+    # amplitude's share); the total power including the reference point's motion, P - U T, would
+    # be 47 % below it: the bound tells the two apart.
     data = {"gait": {"amplitude": 0.04}, "motion": {"type": "towed", "speed": 0.4}}
     data["numerics"] = {"panels": 12, "steps_per_period": 20, "max_periods": 40, "tolerance": 0.01}
     spec = Spec.model_validate(data)
@@ -103,7 +104,7 @@ def test_the_deformation_power_agrees_with_linear_theory_and_exceeds_the_thrust_
         spec.model_copy(update={"numerics": spec.numerics.model_copy(update={"method": "linear"})})
     )
     assert P > U * T > 0
-    assert P == pytest.approx(linear.power, rel=0.25)
+    assert P == pytest.approx(linear.power, rel=0.06)
 
 
 def test_every_sample_is_in_the_series_with_a_finite_power():
