@@ -170,31 +170,51 @@ def spec_from_args(args: argparse.Namespace) -> Spec:
     that does not apply to the gait type; pydantic's ValidationError for an invalid spec.
     """
     data: dict[str, Any] = read_spec_file(args.spec) if args.spec is not None else {}
+    values = {name: getattr(args, name) for _section, name, _field in spec_options().values()}
+    where = f"--spec {args.spec}" if args.spec is not None else "the spec"
+    spec = apply_options(data, values, args.gait, args.towed_speed, where=where, dashes=True)
+    if args.spec is not None and _was_result(args.spec):  # said once the spec is valid: errors stay one line
+        print(f"flexswim: --spec {args.spec} is a result document: using its 'spec' member", file=sys.stderr)
+    return spec
+
+
+def apply_options(
+    data: dict[str, Any],
+    values: dict[str, Any],
+    gait: str | None = None,
+    towed_speed: float | None = None,
+    where: str = "the spec",
+    dashes: bool = False,
+) -> Spec:
+    """The Spec of ``data`` (a partial spec, as a spec file holds; changed in place) with the options
+    ``values`` set: {name: value} by the schema's field names (``steps_per_period``: the options of
+    :func:`spec_options` without their dashes), None meaning not given; ``gait`` the gait's type,
+    ``towed_speed`` a towed motion. UsageError for a section of ``data`` that is not an object (named
+    by ``where``) or an option that does not apply to the gait type (named --like-this with
+    ``dashes``); pydantic's ValidationError for an invalid spec."""
 
     def section_of(key: str) -> dict:  # the spec file's section an option goes into
         sec = data.setdefault(key, {})
         if not isinstance(sec, dict):
-            raise UsageError(f"--spec {args.spec}: {key!r} must be a JSON object, not {type(sec).__name__}")
+            raise UsageError(f"{where}: {key!r} must be a JSON object, not {type(sec).__name__}")
         return sec
 
-    if args.gait is not None:
-        section_of("gait")["type"] = args.gait
-    if args.towed_speed is not None:
-        data["motion"] = {"type": "towed", "speed": args.towed_speed}
-    gait = data.get("gait", {})
-    gait_type = gait.get("type", "wave") if isinstance(gait, dict) else "wave"
+    if gait is not None:
+        section_of("gait")["type"] = gait
+    if towed_speed is not None:
+        data["motion"] = {"type": "towed", "speed": towed_speed}
+    gait_data = data.get("gait", {})
+    gait_type = gait_data.get("type", "wave") if isinstance(gait_data, dict) else "wave"
     gait_fields = (WaveGait if gait_type == "wave" else HeavePitchGait).model_fields
     for opt, (section, name, _field) in spec_options().items():
-        value = getattr(args, opt[2:].replace("-", "_"))
+        value = values.get(name)
         if value is None:
             continue
         if section == "gait" and name not in gait_fields:
-            raise UsageError(f"{opt} does not apply to gait type '{gait_type}'")
+            shown = opt if dashes else name
+            raise UsageError(f"{shown} does not apply to gait type '{gait_type}'")
         section_of(section)[name] = value
-    spec = Spec.model_validate(data)
-    if args.spec is not None and _was_result(args.spec):  # said once the spec is valid: errors stay one line
-        print(f"flexswim: --spec {args.spec} is a result document: using its 'spec' member", file=sys.stderr)
-    return spec
+    return Spec.model_validate(data)
 
 
 def _was_result(path: Path) -> bool:
