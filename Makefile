@@ -23,7 +23,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/lint-imports
+	cd .mypy && ../$(BIN)/lint-imports --config ../pyproject.toml  # in .mypy/: see pyproject, tool.importlinter
 	$(BIN)/mypy -p flexswim.fmu.model -p flexswim.service
 
 bench: $(STAMP)

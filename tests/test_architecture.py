@@ -8,7 +8,10 @@ every import statement counts, those inside functions too) and names what it fin
 from __future__ import annotations
 
 import ast
+import json
+import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -118,9 +121,35 @@ def _cycles(graph) -> list[list[str]]:
     return found
 
 
+class _Edges:
+    """An import graph as {module: modules it imports}, with grimp's two methods _cycles uses."""
+
+    def __init__(self, edges: dict[str, list[str]]):
+        self.edges = edges
+        self.modules = set(edges)
+
+    def find_modules_directly_imported_by(self, module: str) -> set[str]:
+        return set(self.edges[module])
+
+
+def _import_graph() -> _Edges:
+    """grimp's graph of the model, studies, FMU face, service and clients, built in a child process
+    in .mypy/ (where flexswim is the namespace of those three folders: see pyproject, tool.mypy): the
+    import root itself is the API's regular package, whose folder holds none of them."""
+    pytest.importorskip("grimp")
+    code = (
+        "import grimp, json; g = grimp.build_graph('flexswim.fmu', 'flexswim.service', 'flexswim.clients');"
+        "print(json.dumps({m: sorted(g.find_modules_directly_imported_by(m)) for m in g.modules}))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT / ".mypy", env=env, capture_output=True, text=True, check=True
+    )
+    return _Edges(json.loads(out.stdout))
+
+
 def test_no_import_cycle():
-    grimp = pytest.importorskip("grimp")
-    graph = grimp.build_graph("flexswim.fmu", "flexswim.service", "flexswim.clients")
+    graph = _import_graph()
     assert len(graph.modules) > 50  # the whole import root was read
     assert not _cycles(graph)
 
@@ -137,3 +166,19 @@ def test_the_cycle_finder_finds_a_cycle():
             return edges[m]
 
     assert _cycles(Graph) == [["a", "b", "c"]]
+
+
+def test_no_part_of_the_import_root_imports_its_api():
+    """flexswim/ (the API) is the top: the model, studies, FMU face, service and clients import
+    their own modules, never ``flexswim`` itself or ``flexswim.api`` (the FMU bundles the model alone)."""
+    pattern = re.compile(
+        r"^\s*(import flexswim\s*$|import flexswim\.api|from flexswim import|from flexswim\.api )"
+    )
+    hits = [
+        f"{path.relative_to(ROOT)}:{n}"
+        for folder in ("fmu", "service", "clients")
+        for path in sorted((ROOT / folder).rglob("*.py"))
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if pattern.match(line)
+    ]
+    assert not hits, hits
