@@ -73,6 +73,15 @@ def _check_install(env_dir: Path, work: Path, full: bool) -> None:
     assert p.returncode == 0, p.stderr
     with zipfile.ZipFile(work / "Swimmer.fmu") as z:
         assert any(n.startswith("resources/flexswim_model/") for n in z.namelist())
+    # The Python API, outside the repository (issue 25's line, at the default numerics).
+    api = "import flexswim; r = flexswim.simulate(amplitude=0.2, cp=0.01); print(r.St, r.power)"
+    p = _run(env_dir, py, "-c", api, cwd=work)
+    assert p.returncode == 0, p.stderr[-2000:]
+    st, power = (float(x) for x in p.stdout.split())
+    assert 0.2 < st < 0.3 and power > 0, p.stdout
+    p = _run(env_dir, py, "-c", "import flexswim; print(flexswim.__file__)", cwd=work)
+    # The wheel's copy (full: the wheel install), or the repository's folder (the editable install).
+    assert Path(p.stdout.strip()).is_relative_to(ROOT) is (not full), p.stdout
     if not full:
         return
     quick = ["--panels", "8", "--steps-per-period", "16", "--wake-cutoff", "2", "--tolerance", "0.01"]
