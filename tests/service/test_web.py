@@ -103,8 +103,9 @@ def test_submit_watch_and_read_a_simulation(server, browser):
     assert json.loads(st_cell.get_attribute("data-value")) == job["result"]["St"]
     shown = st_cell.find_element("css selector", ".v").text
     assert float(shown) == pytest.approx(job["result"]["St"], rel=5e-5)
-    for name in ("Re", "Sw", "U", "thrust", "drag", "converged", "residual"):
-        assert all_by(browser, f"#result-table tr[data-field={name}]"), name
+    for name in ("Re", "Sw", "U", "thrust", "drag", "power", "converged", "residual"):
+        cell = by(browser, f"#result-table tr[data-field={name}] td.num")
+        assert json.loads(cell.get_attribute("data-value")) == job["result"][name], name
 
     figure = wait_for(
         lambda: browser.execute_script(
