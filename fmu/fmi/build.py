@@ -21,14 +21,17 @@ and rewrites the archive with its entries sorted, that one time stamp and fixed 
 also depend on the machine's zlib). The status front compiles to the same bytes from the same
 source with the same compiler (it is compiled from its own folder, so no path enters it).
 
-FMI 2.0 status front (``status_shim.c``): pythonfmu 0.7's wrapper reports every refusal as
-fmi2Fatal and sends error messages to the host only under debug logging. The build compiles a
+Status fronts (``status_shim.c`` for FMI 2.0, ``status_shim3.c`` for FMI 3.0): pythonfmu 0.7's
+and pythonfmu3 0.3's wrappers report every refusal as fmiFatal, and filter error messages by the
+host's debug-logging setting (pythonfmu) or its categories (pythonfmu3). The build compiles a
 small C library with the machine's compiler (``$CC``, else ``cc``) and makes it the FMU's Linux
-binary, with pythonfmu's wrapper beside it as ``Swimmer.pythonfmu.so``: a refusal is then
-fmi2Error with its reason logged whatever the host's debug-logging setting, and the wrapper's
-exit-time release of freed memory (pythonfmu issue 229) is mended. Without a working
-compiler the build warns and ships pythonfmu's binary alone (refusals stay fmi2Fatal, reasons
-still go to stderr).
+binary, with the wrapper beside it as ``Swimmer.pythonfmu.so``: a refusal is then fmiError with
+its reason logged whatever the host's debug-logging setting, and the wrapper's exit-time release
+of freed memory (pythonfmu issue 229) is mended. The FMI 3.0 front's forwarding functions are
+generated from the FMI 3.0 header pythonfmu3 ships (``status_shim3.py``). Without a working
+compiler the build warns and ships the wrapper's binary alone (refusals stay fmiFatal, reasons
+still go to stderr). Other platforms' binaries (pythonfmu's Windows DLL) are the wrappers'
+alone.
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ from pathlib import Path
 
 from flexswim.fmu import model
 
-from . import swimmer_core
+from . import status_shim3, swimmer_core
 
 MODEL_NAME = "Swimmer"
 BUNDLED_MODEL = swimmer_core.BUNDLED_MODEL
@@ -98,6 +101,9 @@ def build_fmu(out: str | Path = ".", fmi: int = 2) -> Path:
             dest=built if fmi == 3 else built / f"{MODEL_NAME}.fmu",
             project_files=[core, logic],  # resources/flexswim_model, resources/flexswim_swimmer_core.py
             **{STATE_OPTIONS[fmi][0]: True, STATE_OPTIONS[fmi][1]: True},
+            # pythonfmu3 0.3 writes this flag from the last common option's value (false) unless
+            # given; pythonfmu writes it true.
+            **({"canHandleVariableCommunicationStepSize": True} if fmi == 3 else {}),
         )
         # The builder imports the slave script under its top-level name to read its variables; left in
         # sys.modules, that copy (not the FMU's bundled one) would serve an FMU loaded later by this
@@ -105,8 +111,7 @@ def build_fmu(out: str | Path = ".", fmi: int = 2) -> Path:
         for name in set(sys.modules) - before:
             if name.startswith(("flexswim_swimmer_fmu", "flexswim_swimmer_core")):
                 del sys.modules[name]
-        if fmi == 2:
-            _front_with_status_shim(Path(path), Path(tmp))
+        _front_with_status_shim(Path(path), Path(tmp), fmi=fmi)
         make_reproducible(Path(path))
         shutil.move(path, out)
     return out
@@ -168,33 +173,41 @@ def make_reproducible(fmu: Path) -> None:
     rewritten.replace(fmu)
 
 
-SHIM_SOURCE = "status_shim.c"
+# The status front of each FMI version: its C source, and the folder of the FMU's Linux binary.
+SHIM_SOURCES = {2: "status_shim.c", 3: status_shim3.SOURCE}
+LINUX_FOLDERS = {2: "binaries/linux64", 3: "binaries/x86_64-linux"}
+SHIM_SOURCE = SHIM_SOURCES[2]
 
 
-def compile_status_shim(dest: Path) -> Path:
-    """Compile status_shim.c into ``dest`` (a shared library); CalledProcessError/OSError on failure."""
-    source = Path(__file__).resolve().parent / SHIM_SOURCE
+def compile_status_shim(dest: Path, fmi: int = 2) -> Path:
+    """Compile the status front of FMI version ``fmi`` into ``dest`` (a shared library):
+    status_shim.c, or status_shim3.c with its forwards generated from the FMI 3.0 header
+    (status_shim3.py). CalledProcessError/OSError on failure."""
+    here = Path(__file__).resolve().parent
+    folder = here if fmi == 2 else status_shim3.write_sources(Path(dest).resolve().parent / "front3").parent
     compiler = shlex.split(os.environ.get("CC") or "cc")
     flags = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden"]
     # Run in the source's folder with its bare name: no path of this machine enters the binary.
-    cmd = [*compiler, *flags, "-o", str(Path(dest).resolve()), SHIM_SOURCE, "-ldl", "-lpthread"]
-    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=source.parent)
+    cmd = [*compiler, *flags, "-o", str(Path(dest).resolve()), SHIM_SOURCES[fmi], "-ldl", "-lpthread"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=folder)
     return dest
 
 
-def _front_with_status_shim(fmu: Path, tmp: Path, model_name: str = MODEL_NAME) -> None:
+def _front_with_status_shim(fmu: Path, tmp: Path, model_name: str = MODEL_NAME, fmi: int = 2) -> None:
     # Rewrite the FMU: pythonfmu's Linux binary NAME.so becomes NAME.pythonfmu.so (the name
-    # status_shim.c loads), the compiled shim takes its place.
-    linux_binary = f"binaries/linux64/{model_name}.so"
-    wrapper_binary = f"binaries/linux64/{model_name}.pythonfmu.so"
+    # the front loads), the compiled front takes its place.
+    linux_binary = f"{LINUX_FOLDERS[fmi]}/{model_name}.so"
+    wrapper_binary = f"{LINUX_FOLDERS[fmi]}/{model_name}.pythonfmu.so"
     try:
-        shim = compile_status_shim(tmp / "shim.so")
+        shim = compile_status_shim(tmp / f"shim{fmi}.so", fmi)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", None) or exc
+        wrapper = "pythonfmu" if fmi == 2 else "pythonfmu3"
         warnings.warn(
-            f"the FMU's status front (fmu/fmi/{SHIM_SOURCE}) did not compile ({str(detail).strip()[:300]}); "
-            "the FMU ships pythonfmu's binary alone: refusals are fmi2Fatal and their reasons reach the "
-            "host's log only under debug logging (they still go to stderr)",
+            f"the FMU's status front (fmu/fmi/{SHIM_SOURCES[fmi]}) did not compile "
+            f"({str(detail).strip()[:300]}); the FMU ships {wrapper}'s binary alone: refusals are "
+            f"fmi{fmi}Fatal and their reasons reach the host's log only under debug logging (they "
+            "still go to stderr)",
             stacklevel=3,
         )
         return

@@ -2,13 +2,15 @@
 
 Built by :func:`..build.build_fmu` with ``fmi=3``. The logic is the FMI 2.0 slave's
 (``swimmer_core.SwimmerLogic``, bundled as ``flexswim_swimmer_core.py``): exact communication
-steps, ramped inputs, period means. Differences from FMI 2.0: a refused input or a numerical failure
-makes ``fmi3DoStep`` return fmi3Error (pythonfmu3 passes a step status through), an invalid parameter
-or a fixed parameter set after initialisation fails the call with fmi3Fatal; the reason is logged
-and printed to stderr either way, and the host survives. The independent variable is ``time`` [s].
-The FMU state is the FMI 2.0 slave's typed format (``snapshot.py``, no pickle); a state this FMU did
-not write is refused in fmi3SetFMUState (fmi3Fatal, as pythonfmu3 reports any refusal outside a step;
-the instance stays as it was and usable).
+steps, ramped inputs, period means, the gaits (``gait``: wave or heave_pitch). The status
+behaviour is the FMI 2.0 FMU's: a refused input or a numerical failure makes ``fmi3DoStep`` return
+fmi3Error (pythonfmu3 passes a step status through); an invalid parameter, a fixed parameter set
+after initialisation or a refused state fails the call with fmi3Error through the FMU's status
+front (``status_shim3.c``: pythonfmu3 alone reports any Python refusal outside a step as
+fmi3Fatal); the reason is logged at status error whatever the host's debug-logging setting and
+printed to stderr, and the instance stays usable. The independent variable is ``time`` [s]. The
+FMU state is the FMI 2.0 slave's typed format (``snapshot.py``, no pickle); a state this FMU did
+not write is refused in fmi3SetFMUState and the instance stays as it was.
 """
 
 from __future__ import annotations

@@ -295,8 +295,8 @@ def guard_entry(method):
     the model core did not expect) is logged here as an internal error naming the call. Either way
     the references pythonfmu will release once too often are added (once per exception, however
     many guarded calls it passes through) and the exception goes on to pythonfmu, which makes the
-    call fail with a fatal status. In the FMI 2.0 FMU the status front (status_shim.c) turns that
-    into fmi2Error, since an error was logged and the instance is intact.
+    call fail with a fatal status. The FMU's status front (status_shim.c, status_shim3.c) turns that
+    into fmi2Error/fmi3Error, since an error was logged and the instance is intact.
     """
 
     @functools.wraps(method)

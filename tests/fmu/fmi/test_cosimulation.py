@@ -1,6 +1,7 @@
 """The Swimmer FMU as a co-simulation host drives it: any communication step, input steps, refusals.
 
-Small numerics (10 panels, 30 steps per period). The FMU is built once per module.
+Small numerics (10 panels, 30 steps per period). The FMI 2.0 and 3.0 FMUs are built once per module
+and pass the same tests (``any_fmu``); the FMI 2.0 one is the reference of the 3.0 one's outputs.
 """
 
 from __future__ import annotations
@@ -24,20 +25,41 @@ NUMERICS = {"panels": 10, "steps_per_period": 30}
 
 
 @pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory):
-    return build_fmu(tmp_path_factory.mktemp("fmu") / "Swimmer.fmu")
+def built(tmp_path_factory):
+    """The FMU of an FMI version, built once per module."""
+    paths = {}
+
+    def get(version):
+        if version == 3:
+            pytest.importorskip("pythonfmu3")
+        if version not in paths:
+            paths[version] = build_fmu(tmp_path_factory.mktemp(f"fmu{version}") / "Swimmer.fmu", fmi=version)
+        return paths[version]
+
+    return get
 
 
-def test_results_do_not_depend_on_the_communication_step(fmu_path):
+@pytest.fixture
+def fmu_path(built):
+    return built(2)
+
+
+@pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
+def any_fmu(request, built):
+    return request.param, built(request.param)
+
+
+def test_results_do_not_depend_on_the_communication_step(any_fmu):
     """Reference: the run at h = 1/64 s. Before, h = 0.03 s gave a thrust 2.9 N/m rms off it.
 
     The common communication times are 1.5 k s; with 25 steps per period (dt = 0.04 s) 1.5 s and
     4.5 s fall between solver steps, so the outputs there are interpolated.
     """
+    _version, path = any_fmu
     runs = {}
     for h in (1 / 64, 0.03, 0.1, 0.25):
         r = simulate_fmu(
-            str(fmu_path),
+            str(path),
             stop_time=4.5,
             output_interval=h,
             start_values={**NUMERICS, "steps_per_period": 25, "cp": 0.05},
@@ -57,7 +79,7 @@ def test_results_do_not_depend_on_the_communication_step(fmu_path):
         assert np.all(np.abs(r["thrust"][i] - ref["thrust"][j]) <= 0.01 * rms), h
 
 
-def test_a_frequency_step_keeps_the_thrust_bounded(fmu_path):
+def test_a_frequency_step_keeps_the_thrust_bounded(any_fmu):
     """A step 1 -> 1.5 Hz at t = 2 s (ramped over one new period): the largest |thrust| from the
     step to one period after the ramp stays within 2x the largest over the periods before and after.
     Before the ramp, the step gave a one-step spike of 724 N/m against 20-50 N/m."""
@@ -65,7 +87,7 @@ def test_a_frequency_step_keeps_the_thrust_bounded(fmu_path):
         [(0.0, 1.0), (2.0, 1.0), (2.0, 1.5), (5.0, 1.5)], dtype=[("time", float), ("frequency", float)]
     )
     r = simulate_fmu(
-        str(fmu_path),
+        str(any_fmu[1]),
         stop_time=5.0,
         output_interval=1 / 64,
         input=signal,
@@ -96,21 +118,22 @@ HOST_SCRIPT = textwrap.dedent(
                      start_values={"panels": 10, "steps_per_period": 20})
     gc.collect()
     print("second run to", r["time"][-1], flush=True)
-    # A normal exit: pythonfmu's exit-time release of freed memory (upstream issue 229) is mended
-    # by the FMU's status front (README, FMU, known limits).
+    # A normal exit: pythonfmu's and pythonfmu3's exit-time release of freed memory (upstream
+    # issue 229) is mended by the FMU's status front (README, FMU, known limits).
     """
 )
 
 
 @pytest.mark.slow
-def test_invalid_parameter_raises_and_the_host_survives(fmu_path, tmp_path):
+def test_invalid_parameter_raises_and_the_host_survives(any_fmu, tmp_path):
+    version, fmu_path = any_fmu
     script = tmp_path / "host.py"
     script.write_text(HOST_SCRIPT)
     done = subprocess.run(
         [sys.executable, str(script), str(fmu_path)], capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0, done.stdout + done.stderr[-2000:]
-    assert "refused: fmi2ExitInitializationMode failed with status 3 (error)" in done.stdout
+    assert f"refused: fmi{version}ExitInitializationMode failed with status 3 (error)" in done.stdout
     # fmpy's default logger prints the reason (status error) just before it raises.
     assert "[ERROR] invalid parameter: panels" in done.stdout
     # The reason reaches the console without debug logging (stderr), naming variable and range.
@@ -125,25 +148,26 @@ def test_invalid_parameter_raises_and_the_host_survives(fmu_path, tmp_path):
     assert cli.returncode != 0 and "invalid parameter: panels" in cli.stderr
 
 
-def test_rejected_input_raises_from_simulate_fmu(fmu_path, capfd):
+def test_rejected_input_raises_from_simulate_fmu(any_fmu, capfd):
+    version, fmu_path = any_fmu
     signal = np.array(
         [(0.0, 0.2), (0.5, 0.2), (0.5, 0.7), (1.0, 0.7)], dtype=[("time", float), ("amplitude", float)]
     )
-    with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 3 \(error\)"):
+    with pytest.raises(FMICallException, match=rf"fmi{version}DoStep failed with status 3 \(error\)"):
         simulate_fmu(str(fmu_path), stop_time=1.0, output_interval=0.25, input=signal, start_values=NUMERICS)
     assert "input rejected: amplitude = 0.7 m gives A* = amplitude/length = 0.7" in capfd.readouterr().err
 
 
-def test_fixed_parameters_are_frozen_and_Sw_is_exact_in_initialisation(fmu_path):
-    slave = Slave(fmu_path, {"amplitude": 0.1, "length": 2.0, "viscosity": 1e-5})
+def test_fixed_parameters_are_frozen_and_Sw_is_exact_in_initialisation(any_fmu):
+    slave = Slave(any_fmu[1], {"amplitude": 0.1, "length": 2.0, "viscosity": 1e-5})
     try:
-        sw = slave.fmu.getReal([slave.vr["Sw"]])[0]
+        sw = slave.get(["Sw"])[0]
         assert sw == pytest.approx(2 * np.pi * 1.0 * 0.1 * 2.0 / 1e-5, rel=1e-12)  # f A L / nu
         slave.init()
         assert slave.step(0.1) == 0
         with pytest.raises(FMICallException) as refused:
             slave.set("length", 3.0)
-        assert refused.value.status == 3  # fmi2Error: the instance stays usable
+        assert refused.value.status == 3  # fmi2Error/fmi3Error: the instance stays usable
         assert slave.step(0.1) == 0
         assert any("length: fixed parameters cannot change" in m for _, m in slave.messages)
     finally:
@@ -187,62 +211,10 @@ def test_fmi3_fmu_validates_and_runs_a_frequency_step(fmu_path, tmp_path):
         assert np.allclose(runs[0][name], runs[1][name], rtol=1e-12, atol=1e-12), name
 
 
-def test_fmi3_rejected_input_is_an_fmi3_error(tmp_path, capfd):
-    pytest.importorskip("pythonfmu3")
-    fmu3 = build_fmu(tmp_path / "Swimmer.fmu", fmi=3)
-    signal = np.array(
-        [(0.0, 0.2), (0.5, 0.2), (0.5, 0.7), (1.0, 0.7)], dtype=[("time", float), ("amplitude", float)]
-    )
-    with pytest.raises(FMICallException, match="fmi3DoStep failed with status 3"):
-        simulate_fmu(str(fmu3), stop_time=1.0, output_interval=0.25, input=signal, start_values=NUMERICS)
-    assert "input rejected: amplitude = 0.7 m" in capfd.readouterr().err
-
-
 def test_cli_refuses_an_unknown_fmi_version(tmp_path, capsys):
     from flexswim.clients.cli import main
 
     assert main(["fmu", "build", "--fmi", "1", "-o", str(tmp_path / "Swimmer.fmu")]) == 2
-
-
-def test_fmi3_restored_state_replays_identically(tmp_path):
-    """FMI 3.0 get/set and serialize FMU state: the run after the restore repeats the first exactly."""
-    pytest.importorskip("pythonfmu3")
-    import shutil
-
-    from fmpy import extract, read_model_description
-    from fmpy.fmi3 import FMU3Slave
-
-    fmu3 = build_fmu(tmp_path / "Swimmer.fmu", fmi=3)
-    md = read_model_description(str(fmu3))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzipped = extract(str(fmu3))
-    slave = FMU3Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="Swimmer", instanceName="s")
-    try:
-        slave.instantiate()
-        slave.enterInitializationMode(startTime=0.0)
-        slave.setInt32([vr["panels"], vr["steps_per_period"]], [10, 20])
-        slave.exitInitializationMode()
-        t = 0.0
-        for _ in range(5):
-            slave.doStep(currentCommunicationPoint=t, communicationStepSize=0.1)
-            t += 0.1
-        blob = slave.serializeFMUState(slave.getFMUState())
-        outputs = [vr[n] for n in ("x", "U", "thrust", "U_mean")]
-        first = []
-        for k in range(6):
-            slave.setFloat64([vr["frequency"]], [1.0 + 0.1 * k])
-            slave.doStep(currentCommunicationPoint=t + 0.1 * k, communicationStepSize=0.1)
-            first.append(slave.getFloat64(outputs))
-        slave.setFMUState(slave.deserializeFMUState(blob))
-        slave.setFloat64([vr["frequency"]], [1.0])
-        for k in range(6):
-            slave.setFloat64([vr["frequency"]], [1.0 + 0.1 * k])
-            slave.doStep(currentCommunicationPoint=t + 0.1 * k, communicationStepSize=0.1)
-            assert slave.getFloat64(outputs) == first[k]
-        slave.terminate()
-    finally:
-        slave.freeInstance()
-        shutil.rmtree(unzipped, ignore_errors=True)
 
 
 @pytest.mark.slow

@@ -43,20 +43,55 @@ RECORDED = ["thrust", "lateral_force", "drag", "U", "V", "x", "y"]
 
 
 @pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory):
-    return build_fmu(tmp_path_factory.mktemp("fmu") / "Swimmer.fmu")
+def built_fmus(tmp_path_factory):
+    """The FMU of an FMI version (2 or 3), built once per session."""
+    paths = {}
+
+    def get(version):
+        if version == 3:
+            pytest.importorskip("pythonfmu3")
+        if version not in paths:
+            paths[version] = build_fmu(tmp_path_factory.mktemp(f"fmu{version}") / "Swimmer.fmu", fmi=version)
+        return paths[version]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def fmu_path(built_fmus):
+    """The FMI 2.0 FMU."""
+    return built_fmus(2)
+
+
+@pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
+def any_fmu(request, built_fmus):
+    """The FMI 2.0 and the FMI 3.0 FMU, in turn: the tests they must both pass."""
+    return built_fmus(request.param)
+
+
+ERROR, FATAL = 3, 4  # fmi2Error/fmi3Error and fmi2Fatal/fmi3Fatal: the same numbers in both standards
 
 
 class Slave:
-    """A manual FMU2Slave step loop with the FMU's log collected in ``messages``."""
+    """A manual step loop of FMPy's FMU2Slave or FMU3Slave (by the FMU's FMI version), with the
+    same verbs for both and the FMU's log collected in ``messages`` as (status, text)."""
 
     def __init__(self, path, values=None, start_time=0.0, logging_on=True):
         self.md = read_model_description(str(path))
+        self.version = int(self.md.fmiVersion[0])
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.dir = extract(str(path))
         self.messages: list[tuple[int, str]] = []
+        if self.version == 2:
+            self._open2(logging_on, start_time)
+        else:
+            self._open3(logging_on, start_time)
+        for name, value in {**SMALL, **(values or {})}.items():
+            self.set(name, value)
+        self.t = start_time
 
+    def _open2(self, logging_on, start_time):
         def log(env, instance, status, category, message):
             self.messages.append((status, message.decode()))
 
@@ -73,9 +108,18 @@ class Slave:
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self.fmu.setupExperiment(startTime=start_time)
         self.fmu.enterInitializationMode()
-        for name, value in {**SMALL, **(values or {})}.items():
-            self.set(name, value)
-        self.t = start_time
+
+    def _open3(self, logging_on, start_time):
+        from fmpy.fmi3 import FMU3Slave
+
+        def log(env, status, category, message):
+            self.messages.append((status, message.decode()))
+
+        self.fmu = FMU3Slave(
+            guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier="Swimmer", instanceName="swimmer"
+        )
+        self.fmu.instantiate(loggingOn=logging_on, logMessage=log)
+        self.fmu.enterInitializationMode(startTime=start_time)
 
     def init(self):
         self.fmu.exitInitializationMode()
@@ -83,23 +127,60 @@ class Slave:
 
     def set(self, name, value):
         kind = self.types[name]
-        if kind == "Integer":
-            self.fmu.setInteger([self.vr[name]], [value])
-        elif kind == "String":
+        if kind == "String":
             self.fmu.setString([self.vr[name]], [value])
+        elif kind in ("Integer", "Int32"):
+            (self.fmu.setInteger if self.version == 2 else self.fmu.setInt32)([self.vr[name]], [value])
         else:
-            self.fmu.setReal([self.vr[name]], [value])
+            (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)([self.vr[name]], [value])
+
+    def get(self, names):
+        get = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
+        return get([self.vr[n] for n in names])
 
     def outputs(self):
-        return dict(zip(OUTPUTS, self.fmu.getReal([self.vr[n] for n in OUTPUTS]), strict=True))
+        return dict(zip(OUTPUTS, self.get(OUTPUTS), strict=True))
 
     def step(self, h):
-        """fmi2DoStep's status (0 ok, 3 error: a refused step); the time moves on only if completed."""
+        """DoStep's status (0 ok, 3 error: a refused step); the time moves on only if completed."""
         try:
             self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
         except FMICallException as exc:
             return exc.status
         self.t += h
+        return 0
+
+    def get_state(self):
+        return self.fmu.getFMUstate() if self.version == 2 else self.fmu.getFMUState()
+
+    def set_state(self, state):
+        (self.fmu.setFMUstate if self.version == 2 else self.fmu.setFMUState)(state)
+
+    def free_state(self, state):
+        (self.fmu.freeFMUstate if self.version == 2 else self.fmu.freeFMUState)(state)
+
+    def serialize(self, state):
+        return (self.fmu.serializeFMUstate if self.version == 2 else self.fmu.serializeFMUState)(state)
+
+    def deserialize(self, blob):
+        return (self.fmu.deSerializeFMUstate if self.version == 2 else self.fmu.deserializeFMUState)(blob)
+
+    def save(self):
+        """The serialized state."""
+        state = self.get_state()
+        blob = self.serialize(state)
+        self.free_state(state)
+        return blob
+
+    def restore(self, blob):
+        """Deserialize and set; the status of the first call that failed (0: restored)."""
+        state = self.deserialize(blob)
+        try:
+            self.set_state(state)
+        except FMICallException as exc:
+            return exc.status
+        finally:
+            self.free_state(state)
         return 0
 
     def close(self):
@@ -111,16 +192,17 @@ def small_spec(**gait):
     return Spec.model_validate({"gait": gait, "numerics": SMALL})
 
 
-def test_model_description_validates_and_comes_from_the_schema(fmu_path):
+def test_model_description_validates_and_comes_from_the_schema(any_fmu):
     from fmpy.validation import validate_fmu
 
-    assert validate_fmu(str(fmu_path)) == []
-    md = read_model_description(str(fmu_path))
+    assert validate_fmu(str(any_fmu)) == []
+    md = read_model_description(str(any_fmu))
+    version = int(md.fmiVersion[0])
     assert md.modelName == "Swimmer"
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     assert md.defaultExperiment is not None
-    var = {v.name: v for v in md.modelVariables}
+    var = {v.name: v for v in md.modelVariables if v.causality != "independent"}  # FMI 3.0: time
     inputs = {"amplitude", "frequency", "cp", "alpha", "heave"}  # heave: gait = heave_pitch
     assert {n for n, v in var.items() if v.causality == "input"} == inputs
     assert {n for n, v in var.items() if v.causality == "output"} == set(OUTPUTS)
@@ -136,18 +218,22 @@ def test_model_description_validates_and_comes_from_the_schema(fmu_path):
         Fluid.model_fields["viscosity"].description
     )
     assert var["mass"].unit == "kg/m" and float(var["mass"].start) == Body().mass
-    assert var["thrust"].unit == "N/m" and var["U"].unit == "m/s" and var["St"].unit == "1"
-    root = ET.fromstring(zipfile.ZipFile(fmu_path).read("modelDescription.xml"))
+    assert var["thrust"].unit == "N/m" and var["U"].unit == "m/s"
+    assert var["St"].unit == ("1" if version == 2 else None)  # pythonfmu3 leaves a unit of 1 out
+    root = ET.fromstring(zipfile.ZipFile(any_fmu).read("modelDescription.xml"))
     tags = [child.tag for child in root]
-    assert tags.index("UnitDefinitions") == tags.index("CoSimulation") + 1
+    if version == 2:  # FMI 2.0's order: CoSimulation, UnitDefinitions, ...; FMI 3.0's is pythonfmu3's
+        assert tags.index("UnitDefinitions") == tags.index("CoSimulation") + 1
+    else:
+        assert "UnitDefinitions" in tags
 
 
-def test_simulate_fmu_with_a_frequency_step_runs_to_the_stop_time(fmu_path):
+def test_simulate_fmu_with_a_frequency_step_runs_to_the_stop_time(any_fmu):
     signal = np.array(
         [(0.0, 1.0), (1.0, 1.0), (1.0, 1.5), (2.0, 1.5)], dtype=[("time", float), ("frequency", float)]
     )
     result = simulate_fmu(
-        str(fmu_path),
+        str(any_fmu),
         stop_time=2.0,
         output_interval=0.125,  # the communication step (step_size is not used for co-simulation)
         input=signal,
@@ -159,13 +245,13 @@ def test_simulate_fmu_with_a_frequency_step_runs_to_the_stop_time(fmu_path):
     assert np.all(np.isfinite(result["x"])) and result["x"][-1] > 0.0
 
 
-def test_step_loop_matches_the_python_simulation(fmu_path):
+def test_step_loop_matches_the_python_simulation(any_fmu):
     """Reference: the Simulation stepped at its own dt, inputs applied at the first solver step at or
     after their communication point, outputs interpolated (the slave's cubic) at that point."""
     from flexswim.fmu.fmi.flexswim_swimmer_fmu import interpolate
 
     schedule = [(0.03, {}), (0.11, {}), (0.2, {"cp": 0.01}), (0.07, {"amplitude": 0.15, "cp": 0.02})]
-    slave = Slave(fmu_path).init()
+    slave = Slave(any_fmu).init()
     sim = Simulation(small_spec())
     t_comm = 0.0
     try:
@@ -193,24 +279,24 @@ def test_step_loop_matches_the_python_simulation(fmu_path):
 
 
 @pytest.mark.parametrize("serialize", [False, True], ids=["get-set", "serialize"])
-def test_restored_state_replays_identically(fmu_path, serialize):
-    slave = Slave(fmu_path).init()
+def test_restored_state_replays_identically(any_fmu, serialize):
+    slave = Slave(any_fmu).init()
     try:
         for _ in range(6):
             slave.step(0.1)
         t1 = slave.t
-        state = slave.fmu.getFMUstate()
+        state = slave.get_state()
         if serialize:
-            blob = slave.fmu.serializeFMUstate(state)
-            slave.fmu.freeFMUstate(state)
+            blob = slave.serialize(state)
+            slave.free_state(state)
         first = []
         for k in range(8):
             slave.set("frequency", 1.0 + 0.05 * k)
             slave.step(0.1)
             first.append(slave.outputs())
         if serialize:
-            state = slave.fmu.deSerializeFMUstate(blob)
-        slave.fmu.setFMUstate(state)
+            state = slave.deserialize(blob)
+        slave.set_state(state)
         slave.t = t1
         slave.set("frequency", 1.0)
         assert slave.outputs()["x"] != first[-1]["x"]
@@ -218,16 +304,16 @@ def test_restored_state_replays_identically(fmu_path, serialize):
             slave.set("frequency", 1.0 + 0.05 * k)
             assert slave.step(0.1) == 0
             assert slave.outputs() == first[k]
-        slave.fmu.freeFMUstate(state)
+        slave.free_state(state)
     finally:
         slave.close()
 
 
-def test_mean_speed_does_not_depend_on_the_communication_step(fmu_path):
+def test_mean_speed_does_not_depend_on_the_communication_step(any_fmu):
     T = 1.0
     speeds = {}
     for n_per_T in (7, 4, 0.5):
-        slave = Slave(fmu_path).init()
+        slave = Slave(any_fmu).init()
         try:
             h, x18 = T / n_per_T, None
             for k in range(round(20 * n_per_T)):
@@ -245,47 +331,98 @@ def test_mean_speed_does_not_depend_on_the_communication_step(fmu_path):
 
 
 @pytest.mark.parametrize("logging_on", [True, False], ids=["debug-logging", "no-debug-logging"])
-def test_invalid_parameter_is_refused_at_initialisation_with_its_name(fmu_path, logging_on):
-    """fmi2Error with the reason logged, with or without debug logging (the status front, build.py).
+def test_invalid_parameter_is_refused_at_initialisation_with_its_name(any_fmu, logging_on):
+    """fmiError with the reason logged, with or without debug logging (the status fronts, build.py).
 
-    pythonfmu's own binary returned fmi2Fatal and sent the reason to the logger only under debug
-    logging; its generic "Fatal py exception" line is no longer passed on.
+    pythonfmu's and pythonfmu3's own binaries returned fmiFatal (pythonfmu sent the reason to the
+    logger only under debug logging); their generic "Fatal py exception" line is no longer passed on.
     """
-    slave = Slave(fmu_path, {"panels": 3}, logging_on=logging_on)
+    slave = Slave(any_fmu, {"panels": 3}, logging_on=logging_on)
     try:
         with pytest.raises(FMICallException) as refused:
             slave.init()
-        assert refused.value.status == 3  # fmi2Error
-        errors = [m for status, m in slave.messages if status == 3]
+        assert refused.value.status == ERROR
+        errors = [m for status, m in slave.messages if status == ERROR]
         assert any("invalid parameter" in m and "panels" in m and "numerics." not in m for m in errors)
-        assert not [m for status, m in slave.messages if status == 4]
+        assert not [m for status, m in slave.messages if status == FATAL]
     finally:
         slave.close()
 
 
-def test_the_fmu_binary_is_the_status_front_over_pythonfmu(fmu_path):
-    with zipfile.ZipFile(fmu_path) as z:
+LINUX = {2: "binaries/linux64", 3: "binaries/x86_64-linux"}  # the Linux binary's folder
+
+
+def exported(binary: bytes, tmp_path: Path) -> set[str]:
+    """The FMI functions a shared library exports (binutils' nm)."""
+    path = tmp_path / "lib.so"
+    path.write_bytes(binary)
+    done = subprocess.run(
+        ["nm", "-D", "--defined-only", str(path)], capture_output=True, text=True, check=True
+    )
+    return {line.split()[-1] for line in done.stdout.splitlines() if line.split()[-1].startswith("fmi")}
+
+
+def test_the_fmi3_front_exports_every_function_of_pythonfmu3s_binary(built_fmus, tmp_path):
+    """Generated from the FMI 3.0 header (status_shim3.py): the front answers every function the
+    wrapper answers, and the header's others."""
+    if shutil.which("nm") is None:
+        pytest.skip("binutils' nm is not installed")
+    from flexswim.fmu.fmi import status_shim3
+
+    with zipfile.ZipFile(built_fmus(3)) as z:
+        front = exported(z.read(f"{LINUX[3]}/Swimmer.so"), tmp_path)
+        wrapper = exported(z.read(f"{LINUX[3]}/Swimmer.pythonfmu.so"), tmp_path)
+    header = (status_shim3.export_sources() / "fmi" / "fmi3FunctionTypes.h").read_text()
+    assert {name for name, _params in status_shim3.functions(header)} <= front
+    assert {n for n in wrapper if n.startswith("fmi3")} <= front
+    assert len(front) > 60
+
+
+def test_fmi3_functions_pythonfmu3_implements_by_throwing_are_refused(built_fmus):
+    """pythonfmu3 implements fmi3GetFloat32 (among 30: status_shim3.throwing_functions) by throwing
+    a C++ exception through C, which terminates the host; the front answers fmi3Error instead, with
+    its reason, and the instance goes on."""
+    slave = Slave(built_fmus(3)).init()
+    try:
+        with pytest.raises(FMICallException) as refused:
+            slave.fmu.getFloat32([slave.vr["x"]], 1)
+        assert refused.value.status == ERROR
+        assert any(
+            "fmi3GetFloat32 is not supported by this FMU" in m for s, m in slave.messages if s == ERROR
+        )
+        assert slave.step(0.1) == 0
+    finally:
+        slave.close()
+
+
+def test_the_fmu_binary_is_the_status_front_over_pythonfmu(any_fmu):
+    version = int(read_model_description(str(any_fmu)).fmiVersion[0])
+    with zipfile.ZipFile(any_fmu) as z:
         names = set(z.namelist())
-    assert {"binaries/linux64/Swimmer.so", "binaries/linux64/Swimmer.pythonfmu.so"} <= names
+    assert {f"{LINUX[version]}/Swimmer.so", f"{LINUX[version]}/Swimmer.pythonfmu.so"} <= names
 
 
-def test_without_a_compiler_the_build_warns_and_ships_pythonfmus_binary(tmp_path, monkeypatch):
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_without_a_compiler_the_build_warns_and_ships_pythonfmus_binary(tmp_path, monkeypatch, version):
+    if version == 3:
+        pytest.importorskip("pythonfmu3")
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    with pytest.warns(UserWarning, match="status front .* did not compile"):
-        path = build_fmu(tmp_path / "Swimmer.fmu")
+    with pytest.warns(UserWarning, match=f"status front .* did not compile.*fmi{version}Fatal"):
+        path = build_fmu(tmp_path / "Swimmer.fmu", fmi=version)
     with zipfile.ZipFile(path) as z:
         names = set(z.namelist())
-    assert "binaries/linux64/Swimmer.so" in names and "binaries/linux64/Swimmer.pythonfmu.so" not in names
+    assert f"{LINUX[version]}/Swimmer.so" in names and f"{LINUX[version]}/Swimmer.pythonfmu.so" not in names
 
 
-def test_debug_messages_follow_the_hosts_logging_setting(fmu_path):
+def test_debug_messages_follow_the_hosts_logging_setting(any_fmu):
     """Status ok messages (the slave's debug log, category logAll) reach the host only when it turned
-    logging on, and only for the categories it named in fmi2SetDebugLogging (none named: all)."""
+    logging on, and only for the categories it named in SetDebugLogging (none named: all). Without
+    the front, pythonfmu3 passed them whatever the setting."""
     cases = {"off": (False, None), "on": (True, None), "other category": (True, ["logStatusError"]),
              "its category": (True, ["logAll"])}  # fmt: skip
     seen = {}
     for label, (on, categories) in cases.items():
-        slave = Slave(fmu_path, logging_on=False)
+        slave = Slave(any_fmu, logging_on=False)
         try:
             if categories is not None or on:
                 slave.fmu.setDebugLogging(on, categories or [])
@@ -296,18 +433,19 @@ def test_debug_messages_follow_the_hosts_logging_setting(fmu_path):
     assert seen == {"off": False, "on": True, "other category": False, "its category": True}
 
 
-def test_invalid_motion_mode_is_refused(fmu_path):
-    slave = Slave(fmu_path, {"motion": "dragged"})
+def test_invalid_motion_mode_is_refused(any_fmu):
+    slave = Slave(any_fmu, {"motion": "dragged"})
     try:
-        with pytest.raises(FMICallException):
+        with pytest.raises(FMICallException) as refused:
             slave.init()
+        assert refused.value.status == ERROR
         assert any("motion" in m and "towed" in m for _, m in slave.messages)
     finally:
         slave.close()
 
 
-def test_towed_mode_keeps_the_towed_speed(fmu_path):
-    slave = Slave(fmu_path, {"motion": "towed", "towed_speed": 0.7}).init()
+def test_towed_mode_keeps_the_towed_speed(any_fmu):
+    slave = Slave(any_fmu, {"motion": "towed", "towed_speed": 0.7}).init()
     try:
         for _ in range(4):
             assert slave.step(0.25) == 0
@@ -317,43 +455,47 @@ def test_towed_mode_keeps_the_towed_speed(fmu_path):
         slave.close()
 
 
-def test_invalid_input_fails_the_step_with_a_reason(fmu_path):
-    slave = Slave(fmu_path).init()
+def test_invalid_input_fails_the_step_with_a_reason(any_fmu):
+    slave = Slave(any_fmu).init()
     try:
         assert slave.step(0.1) == 0
         slave.set("amplitude", 0.9)  # A* = 0.9 > 0.5
         x = slave.outputs()["x"]
-        assert slave.step(0.1) == 3  # refused (fmi2Error), loudly
+        assert slave.step(0.1) == ERROR  # refused, loudly
         assert slave.outputs()["x"] == x
         assert any("input rejected" in m and "amplitude" in m for _, m in slave.messages)
     finally:
         slave.close()
 
 
-def test_numerical_failure_fails_the_step_with_a_reason(fmu_path, monkeypatch):
+SLAVE_MODULES = {2: "flexswim_swimmer_fmu", 3: "flexswim_swimmer_fmu3"}  # as the FMU imports them
+
+
+def test_numerical_failure_fails_the_step_with_a_reason(any_fmu, monkeypatch):
+    slave = Slave(any_fmu).init()
     # The FMU runs its own bundled model core: patch the class its slave module uses, and raise
     # that core's SimulationFailed (the installed package's class is another class).
-    bundled = sys.modules["flexswim_swimmer_fmu"]
+    bundled = sys.modules[SLAVE_MODULES[slave.version]].core
 
     def fail(self, dt=None):
         self.status, self.failure = "failed", "non-finite flow solution (injected)"
-        raise bundled.core.SimulationFailed(self.failure)
+        raise bundled.SimulationFailed(self.failure)
 
-    slave = Slave(fmu_path).init()
     try:
         assert slave.step(0.1) == 0
         monkeypatch.setattr(bundled.Simulation, "step", fail)
-        assert slave.step(0.1) == 3
+        assert slave.step(0.1) == ERROR
         assert any("failed: non-finite flow solution (injected)" in m for _, m in slave.messages)
     finally:
         slave.close()
 
 
-def test_an_unexpected_exception_is_reported_and_leaves_the_host_intact(fmu_path, monkeypatch):
-    """pythonfmu releases the slave, its class and its log queue once too often for any exception
-    that leaves an FMI call; the guard balances every one. A KeyError from inside a step (not a
-    refusal the slave raises itself) is reported as an internal error, and after freeInstance the
-    slave's objects are still alive (a freed log queue reads as a garbage reference count)."""
+def test_an_unexpected_exception_is_reported_and_leaves_the_host_intact(any_fmu, monkeypatch):
+    """pythonfmu (and pythonfmu3) releases the slave, its class and its log queue once too often
+    for any exception that leaves an FMI call; the guard balances every one. A KeyError from inside
+    a step (not a refusal the slave raises itself) is reported as an internal error, and after
+    freeInstance the slave's objects are still alive (a freed log queue reads as a garbage
+    reference count)."""
 
     def defect(self, dt=None):
         raise KeyError("injected defect")
@@ -363,15 +505,15 @@ def test_an_unexpected_exception_is_reported_and_leaves_the_host_intact(fmu_path
 
     gc.collect()
     before = swimmers()
-    slave = Slave(fmu_path).init()
-    bundled = sys.modules["flexswim_swimmer_fmu"]
+    slave = Slave(any_fmu).init()
+    bundled = sys.modules[SLAVE_MODULES[slave.version]]
     (swimmer,) = [o for key, o in swimmers().items() if key not in before]
     assert isinstance(swimmer, bundled.Swimmer)
     queue_refs = sys.getrefcount(swimmer.log_queue)
     try:
-        monkeypatch.setattr(bundled.Simulation, "step", defect)
+        monkeypatch.setattr(bundled.core.Simulation, "step", defect)
         for _ in range(3):  # three exceptions: one unbalanced release each without the guard
-            assert slave.step(0.1) == 3
+            assert slave.step(0.1) == ERROR
     finally:
         slave.close()
     assert any("internal error in do_step: KeyError: 'injected defect'" in m for _, m in slave.messages)
@@ -446,14 +588,15 @@ def test_cli_fmu_build(tmp_path):
     assert main(["fmu", "build", "-o", str(tmp_path / "Swimmer.zip")]) == 2
 
 
-def test_the_fmu_carries_the_model_core_and_its_face_only_and_runs_its_own_copy(fmu_path):
+def test_the_fmu_carries_the_model_core_and_its_face_only_and_runs_its_own_copy(any_fmu):
     """resources/ holds the model core (flexswim_model/) and the FMU face (the slave and its core
     module), not the studies, figures, service or clients; and the slave runs that bundled copy under
     a private name even though this host process has imported the installed model core."""
     import flexswim.fmu.model.simulation as installed
 
-    with zipfile.ZipFile(fmu_path) as z:
+    with zipfile.ZipFile(any_fmu) as z:
         names = [n for n in z.namelist() if n.startswith("resources/")]
+    version = int(read_model_description(str(any_fmu)).fmiVersion[0])
     core = {n.split("/")[2] for n in names if n.startswith("resources/flexswim_model/")}
     assert {
         "schema.py",
@@ -464,13 +607,13 @@ def test_the_fmu_carries_the_model_core_and_its_face_only_and_runs_its_own_copy(
         "steady.py",
         "linear.py",
     } <= core
-    assert "resources/flexswim_swimmer_fmu.py" in names
+    assert f"resources/{SLAVE_MODULES[version]}.py" in names
     for unwanted in ("studies", "figures", "sweep", "fits", "service", "clients"):
         assert not any(unwanted in n for n in names), unwanted
-    slave = Slave(fmu_path).init()
+    slave = Slave(any_fmu).init()
     try:
         assert slave.step(0.1) == 0
-        face = sys.modules["flexswim_swimmer_fmu"]
+        face = sys.modules[SLAVE_MODULES[version]].core
         assert face.MODEL_PACKAGE.startswith("_flexswim_fmu_model_")
         assert face.Simulation is not installed.Simulation
         bundled = Path(sys.modules[face.MODEL_PACKAGE].__file__).resolve()

@@ -61,11 +61,6 @@ def fmu(request, built):
     return request.param, built(request.param)
 
 
-@pytest.fixture
-def fmu2(built):
-    return built(2)
-
-
 @pytest.fixture(scope="module")
 def cli_run(tmp_path_factory):
     """The CLI's towed run to steady state: its JSON result and its time series (one row per step)."""
@@ -136,12 +131,12 @@ def test_a_towed_plate_matches_the_clis_towed_run_step_by_step(fmu, cli_run):
     assert r["thrust_mean"][-1] == pytest.approx(result["thrust"], abs=drift + 1e-9)
 
 
-def test_a_heave_input_step_is_the_models_amplitude_input(fmu2):
-    """FMI 2.0 step loop; reference: the Simulation of the same spec with set_inputs(amplitude=h)
+def test_a_heave_input_step_is_the_models_amplitude_input(fmu):
+    """A step loop (test_fmu's Slave); reference: the Simulation of the same spec with set_inputs(amplitude=h)
     (the plate's amplitude input is its heave), stepped to the same communication points, its
     record interpolated there as the slave does (0.3 s is not a multiple of dt)."""
     values = {"gait": "heave_pitch", **PLATE, **TOWED, **NUMERICS}
-    slave = Slave(fmu2, values).init()
+    slave = Slave(fmu[1], values).init()
     spec = Spec.model_validate(
         {
             "gait": {"type": "heave_pitch", **PLATE},
@@ -174,12 +169,12 @@ def test_a_heave_input_step_is_the_models_amplitude_input(fmu2):
     ("gait", "name", "value"),
     [("heave_pitch", "amplitude", 0.1), ("heave_pitch", "epsilon", 0.5), ("wave", "pitch", 10.0)],
 )
-def test_the_other_gaits_parameter_is_refused_at_initialisation(fmu2, gait, name, value):
-    slave = Slave(fmu2, {"gait": gait, name: value})
+def test_the_other_gaits_parameter_is_refused_at_initialisation(fmu, gait, name, value):
+    slave = Slave(fmu[1], {"gait": gait, name: value})
     try:
         with pytest.raises(FMICallException) as refused:
             slave.init()
-        assert refused.value.status == 3  # fmi2Error, the reason logged
+        assert refused.value.status == 3  # fmi2Error/fmi3Error, the reason logged
         errors = [m for status, m in slave.messages if status == 3]
         assert any(
             f"invalid parameter: {name} = {value!r}: not a variable of gait = {gait!r}" in m for m in errors
@@ -188,8 +183,8 @@ def test_the_other_gaits_parameter_is_refused_at_initialisation(fmu2, gait, name
         slave.close()
 
 
-def test_the_other_gaits_input_fails_the_step(fmu2):
-    slave = Slave(fmu2, {"gait": "heave_pitch", **TOWED}).init()
+def test_the_other_gaits_input_fails_the_step(fmu):
+    slave = Slave(fmu[1], {"gait": "heave_pitch", **TOWED}).init()
     try:
         assert slave.step(0.1) == 0
         slave.set("amplitude", 0.1)

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import pickle
-import shutil
 import struct
 
 import numpy as np
@@ -33,99 +32,23 @@ from flexswim.fmu.model.panel import BodyState, FlowSolution  # noqa: E402
 from flexswim.fmu.model.schema import Spec  # noqa: E402
 from flexswim.fmu.model.simulation import Inputs, Simulation  # noqa: E402
 from flexswim.fmu.model.wake import Wake  # noqa: E402
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi1 import FMICallException  # noqa: E402
 from test_fmu import Slave  # noqa: E402  (same folder, on sys.path under pytest)
 
 SMALL = {"panels": 10, "steps_per_period": 20}
 WATCHED = ["x", "U", "thrust", "U_mean", "residual"]
-# The status of a refused SetFMUstate. FMI 3.0: pythonfmu3's binary turns any Python exception into
-# fmi3Fatal and the FMI 3.0 FMU has no status front yet (README, FMU, known limits); the instance
-# stays usable all the same, as the tests show.
-REFUSED = {2: 3, 3: 4}
+# The status of a refused SetFMUstate: fmi2Error and fmi3Error (the status fronts, build.py).
+REFUSED = 3
 
 
-class Host3:
-    """An FMI 3.0 step loop with the FMU's log collected in ``messages`` (debug logging on)."""
-
-    def __init__(self, path):
-        from fmpy.fmi3 import FMU3Slave
-
-        md = read_model_description(str(path))
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.dir = extract(str(path))
-        self.messages: list[tuple[int, str]] = []
-        self.fmu = FMU3Slave(
-            guid=md.guid, unzipDirectory=self.dir, modelIdentifier="Swimmer", instanceName="s"
-        )
-
-        def log(env, status, category, message):
-            self.messages.append((status, message.decode()))
-
-        self.fmu.instantiate(loggingOn=True, logMessage=log)
-        self.fmu.enterInitializationMode(startTime=0.0)
-        self.fmu.setInt32([self.vr["panels"], self.vr["steps_per_period"]], [SMALL["panels"], 20])
-        self.fmu.exitInitializationMode()
-        self.t = 0.0
-
-    def step(self, h):
-        try:
-            self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
-        except FMICallException as exc:
-            return exc.status
-        self.t += h
-        return 0
-
-    def outputs(self):
-        return self.fmu.getFloat64([self.vr[n] for n in WATCHED])
-
-    def save(self):
-        state = self.fmu.getFMUState()
-        blob = self.fmu.serializeFMUState(state)
-        self.fmu.freeFMUState(state)
-        return blob
-
-    def restore(self, blob):
-        """Deserialize and set; the status of the first call that failed (0: restored)."""
-        state = self.fmu.deserializeFMUState(blob)
-        try:
-            self.fmu.setFMUState(state)
-        except FMICallException as exc:
-            return exc.status
-        finally:
-            self.fmu.freeFMUState(state)
-        return 0
-
-    def close(self):
-        self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
-
-
-class Host2(Slave):
-    """test_fmu's FMI 2.0 step loop with the same verbs as Host3."""
+class Host(Slave):
+    """test_fmu's step loop (FMI 2.0 or 3.0), initialised, watching a few outputs."""
 
     def __init__(self, path):
         super().__init__(path)
         self.init()
 
     def outputs(self):
-        return self.fmu.getReal([self.vr[n] for n in WATCHED])
-
-    def save(self):
-        state = self.fmu.getFMUstate()
-        blob = self.fmu.serializeFMUstate(state)
-        self.fmu.freeFMUstate(state)
-        return blob
-
-    def restore(self, blob):
-        state = self.fmu.deSerializeFMUstate(blob)
-        try:
-            self.fmu.setFMUstate(state)
-        except FMICallException as exc:
-            return exc.status
-        finally:
-            self.fmu.freeFMUstate(state)
-        return 0
+        return self.get(WATCHED)
 
 
 @pytest.fixture(scope="module", params=[2, 3], ids=["fmi2", "fmi3"])
@@ -138,7 +61,7 @@ def fmu(request, tmp_path_factory):
 
 def open_host(fmu):
     version, path = fmu
-    return (Host2 if version == 2 else Host3)(path)
+    return Host(path)
 
 
 class WritesAFile:
@@ -205,7 +128,6 @@ def test_the_crafted_pickle_would_write_a_file(tmp_path):
 
 @pytest.mark.parametrize("case", CRAFTED)
 def test_a_state_this_fmu_did_not_write_is_refused_and_the_instance_goes_on(fmu, case, tmp_path):
-    version, _ = fmu
     host = open_host(fmu)
     try:
         for _ in range(6):
@@ -217,10 +139,11 @@ def test_a_state_this_fmu_did_not_write_is_refused_and_the_instance_goes_on(fmu,
             after.append(host.outputs())
         blob, reason = crafted(case, valid, tmp_path)
         host.messages.clear()
-        assert host.restore(blob) == REFUSED[version]
+        assert host.restore(blob) == REFUSED
         assert not (tmp_path / "written-by-the-state").exists()
-        logged = [m for status, m in host.messages if status >= 3]
+        logged = [m for status, m in host.messages if status == REFUSED]  # at status error
         assert any("FMU state refused" in m and reason in m for m in logged), host.messages
+        assert not [m for status, m in host.messages if status > REFUSED]  # no fatal line
         assert host.outputs() == after[-1]  # the refusal changed nothing
         assert host.restore(valid) == 0
         host.t = t_saved
@@ -257,15 +180,15 @@ def test_a_state_restores_into_a_fresh_instance(fmu):
 def test_an_fmi2_state_is_refused_by_the_fmi3_fmu(tmp_path):
     """The interface hash covers the variables: FMI 3.0 has ``time``, so the two do not mix."""
     pytest.importorskip("pythonfmu3")
-    two = Host2(build_fmu(tmp_path / "two" / "Swimmer.fmu", fmi=2))
+    two = Host(build_fmu(tmp_path / "two" / "Swimmer.fmu", fmi=2))
     try:
         assert two.step(0.1) == 0
         blob = two.save()
     finally:
         two.close()
-    three = Host3(build_fmu(tmp_path / "three" / "Swimmer.fmu", fmi=3))
+    three = Host(build_fmu(tmp_path / "three" / "Swimmer.fmu", fmi=3))
     try:
-        assert three.restore(blob) == REFUSED[3]
+        assert three.restore(blob) == REFUSED
         assert any("another interface" in m for _, m in three.messages)
         assert three.step(0.1) == 0
     finally:
