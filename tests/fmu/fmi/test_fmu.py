@@ -1,7 +1,9 @@
-"""The Swimmer FMU (fmu.fmi, fmu.flexswim_swimmer_fmu) in fmpy and libcosimpy hosts.
+"""The Swimmer FMU (fmu.fmi: the slaves, their status fronts, the build) in fmpy and libcosimpy hosts.
 
-Small numerics throughout (10 panels, 20 steps per period). The FMU is built once per session.
-The reference for the step-loop tests is the Python Simulation driven directly with the same steps.
+Small numerics throughout (10 panels, 20 steps per period). Each FMI version's FMU is built once
+per session; the tests both must pass take ``any_fmu`` (FMI 2.0, then 3.0) and drive it through
+``Slave``, the same verbs over fmpy's FMU2Slave or FMU3Slave. The reference for the step-loop tests
+is the Python Simulation driven directly with the same steps.
 """
 
 from __future__ import annotations
