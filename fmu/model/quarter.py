@@ -51,6 +51,7 @@ import math
 import numpy as np
 
 from .panel import BACKWARD_ORDER, WAKE_ORDER, BodyState, Dynamics, FlowSolution, backward_weights
+from .quarter_kernels import deformation_power as power_kernel
 from .quarter_solve import View, _Step, solve
 from .vortex import add_induced_velocity, influence
 from .wake import Steps, Wake
@@ -262,41 +263,14 @@ class QuarterFlow:
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
             return 0.0
-        body = self.committed_body
-        nx, ny = self._normals(body)
-        w = nx * (body.u - velocity[0]) + ny * (body.v - velocity[1])
-        wv, wc = w[1:-1:2], w[2:-1:2]
-        h, rho, tangential = self.h, self.rho, sol.lagged_tangential(self.panels)
-        span = np.empty(self.panels)  # int of w over [s_k, s_(k+1)]
-        span[:-1] = h / 6.0 * (wv[:-1] + 4.0 * wc[:-1] + wv[1:])
-        span[-1] = h * (3.0 * wv[-1] + 9.0 * wc[-1]) / 16.0
-        mu_rate = self._mu_rate(load, sol.gamma, tangential)
-        kj = rho * tangential * sol.gamma  # minus the Kutta-Joukowski load at each vortex
-        junction = self._junction_load(body, sol, mu_rate, kj)
-        return float(-rho * (mu_rate @ span) + kj @ wv - junction * w[-1])
-
-    def _mu_rate(self, load: np.ndarray, gamma: np.ndarray, tangential: np.ndarray) -> np.ndarray:
-        """d mu_k/dt behind each vortex (m^2/s^2), exactly the solve's: its element loads hold
-        rho h d(mu_mean_k)/dt + ... with mu_mean_k = mu_(k-1)/4 + 3 mu_k/4 (mu_(-1) = 0), inverted."""
-        mean_rate = (load / self.rho + gamma * tangential) / self.h
-        rate = np.empty_like(mean_rate)
-        before = 0.0
-        for k, m in enumerate(mean_rate):
-            before = rate[k] = (4.0 * m - before) / 3.0
-        return rate
-
-    def _junction_load(
-        self, body: BodyState, sol: FlowSolution, mu_rate: np.ndarray, kj: np.ndarray
-    ) -> float:
-        """The junction load along the edge's normal (N/m): the pressure force less the lattice's
-        loads, the potential jump's rate against the normal, rho sum_k d mu_k/dt R(P_(k+1) - P_k)
-        (P_N the edge), and the Kutta-Joukowski loads -rho V_k Gamma_k n_k (quarter_solve.py)."""
-        nx, ny = self._normals(body)
-        xv, yv = self.vortices(body)
-        dx, dy = np.diff(np.append(xv, body.x[-1])), np.diff(np.append(yv, body.y[-1]))
-        fx = self.rho * float(mu_rate @ -dy) - float(kj @ nx[1:-1:2])
-        fy = self.rho * float(mu_rate @ dx) - float(kj @ ny[1:-1:2])
-        return float((sol.force_pressure[0] - fx) * nx[-1] + (sol.force_pressure[1] - fy) * ny[-1])
+        b = self.committed_body
+        assert b.tx is not None and b.ty is not None, "the quarter lattice needs the tangents"
+        tangential = sol.lagged_tangential(self.panels)
+        ref = np.asarray(velocity, dtype=float)
+        stations = (b.x, b.y, b.u, b.v, b.tx, b.ty)
+        return float(
+            power_kernel(stations, ref, sol.gamma, tangential, load, sol.force_pressure, self.rho, self.h)
+        )
 
     # -- the shed sheet's history and the wake's lattice view ----------------------------------------
     def bound_circulation_at(self, lam: np.ndarray, lam_now: float) -> tuple[np.ndarray, np.ndarray]:

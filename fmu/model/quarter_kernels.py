@@ -250,3 +250,47 @@ def iterate(s, c):  # pragma: no cover - jitted
         mu_mean[k] = 0.25 * before + 0.75 * acc
         load[k] = s.rho * (s.h * (s.w_now * mu_mean[k] + s.hist_mu[k]) - gamma[k] * tangential[k])
     return Iterate(gamma, velocity, suction, fp, fi, tangential, mu_mean, load, G)
+
+
+@kernel
+def deformation_power(
+    body, ref, gamma, tangential, load, force_pressure, rho, h
+):  # pragma: no cover - jitted
+    """P = -int delta_p w ds (W/m), w = n . (v - ref) (quarter.QuarterFlow.deformation_power): the
+    body's stations (head, then per element its vortex and collocation point, then the edge) as
+    (x, y, u, v, t_x, t_y) (n = (-t_y, t_x)), the reference velocity ref = (U, V), and the
+    solution's circulations, tangential relative velocities at the vortices, element loads
+    rho (h d(mu_mean_k)/dt - V_k Gamma_k) and pressure force.
+
+    d mu_k/dt from the loads: mu_mean_k = mu_(k-1)/4 + 3 mu_k/4 (mu_(-1) = 0). Element k's mu_k
+    weighs int w over [s_k, s_(k+1)] (Simpson; the last, 3h/4 long: h (3 w_v + 9 w_c) / 16); the
+    point load -rho V_k Gamma_k weighs w at vortex k; the junction load, the pressure force less
+    the lattice's loads along the edge's normal, weighs w at the edge."""
+    x, y, u, v, tx, ty = body
+    N = gamma.shape[0]
+    power = 0.0
+    fx = 0.0
+    fy = 0.0
+    mu_rate = 0.0
+    for k in range(N):
+        iv, ic, nxt = (
+            1 + 2 * k,
+            2 + 2 * k,
+            3 + 2 * k,
+        )  # vortex k, its collocation point, vortex k + 1 (or the edge)
+        wv = -ty[iv] * (u[iv] - ref[0]) + tx[iv] * (v[iv] - ref[1])
+        wc = -ty[ic] * (u[ic] - ref[0]) + tx[ic] * (v[ic] - ref[1])
+        kj = rho * tangential[k] * gamma[k]  # minus the Kutta-Joukowski load
+        mu_rate = (4.0 * (load[k] + kj) / (rho * h) - mu_rate) / 3.0
+        if k < N - 1:
+            wn = -ty[nxt] * (u[nxt] - ref[0]) + tx[nxt] * (v[nxt] - ref[1])
+            span = h / 6.0 * (wv + 4.0 * wc + wn)
+        else:
+            span = h * (3.0 * wv + 9.0 * wc) / 16.0
+        power += -rho * mu_rate * span + kj * wv
+        fx += -rho * mu_rate * (y[nxt] - y[iv]) + kj * ty[iv]
+        fy += rho * mu_rate * (x[nxt] - x[iv]) - kj * tx[iv]
+    te = 2 * N + 1
+    nx, ny = -ty[te], tx[te]
+    junction = (force_pressure[0] - fx) * nx + (force_pressure[1] - fy) * ny
+    return power - junction * (nx * (u[te] - ref[0]) + ny * (v[te] - ref[1]))
