@@ -16,13 +16,16 @@ CONTRACT = (
     "U",
     "thrust",
     "drag",
+    "power",
+    "power_coefficient",
+    "cost_of_transport",
     "periods",
     "converged",
     "residual",
     "spec",
     "version",
 )
-TOWED = ("thrust_coefficient", "lift_coefficient_amplitude")
+TOWED = ("thrust_coefficient", "lift_coefficient_amplitude", "froude_efficiency")
 
 
 def run_cli(*args):
