@@ -20,6 +20,7 @@ from flexswim.fmu.model.results import RESULT_FIELDS, TOWED_FIELDS, CaseResult
 from flexswim.fmu.model.schema import one_line
 
 from .errors import UsageError
+from .interrupt import EXIT_INTERRUPTED, stop_requests
 from .options import read_spec_file, spec_from_args
 
 # The rows of the plain-output table: the result contract, the towed fields, the reason of a
@@ -170,42 +171,65 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     the panel method). The result is printed (JSON or table) even when writing them fails after
     the run: that is one line on stderr and exit code 1. The progress bar shows the runner's
     work-based estimate (flexswim.fmu.model.progress); the figure shades the accelerated start.
+    Ctrl-C stops the run between two steps (.interrupt): the outputs of the periods run so far are
+    written and the exit code is 130.
     """
+    with stop_requests() as interrupt:  # Ctrl-C from here on: stop between steps, write, exit 130
+        from flexswim.fmu.model.steady import run
 
-    from flexswim.fmu.model.steady import run
+        spec = spec_from_args(args)
+        plot_fmt, series_fmt = _simulate_outputs(args, spec)
+        bar = ProgressBar()
+        keep = plot_fmt is not None or series_fmt is not None
+        result = run(
+            spec, progress=bar, accelerate=not args.cold_start, keep_simulation=keep, stop=interrupt.is_set
+        )
+        code = _write_simulation(args, spec, result, bar, plot_fmt)
+    return EXIT_INTERRUPTED if getattr(result, "interrupted", False) else code
 
-    spec = spec_from_args(args)
-    plot_fmt, series_fmt = _simulate_outputs(args, spec)
-    bar = ProgressBar()
-    keep = plot_fmt is not None or series_fmt is not None
-    result = run(spec, progress=bar, accelerate=not args.cold_start, keep_simulation=keep)
-    bar(1.0, f"{'steady' if result.converged else 'stopped'} after {result.periods} periods")
+
+class _NotWritten(Exception):
+    """An output simulate cannot write, with the reason."""
+
+
+def _write_output(option: str, path, result: CaseResult, spec, plot_fmt) -> None:
+    """Write simulate's --plot or --timeseries file of a run (its Simulation kept in the result)."""
+    sim = result.simulation
+    if option == "--plot":
+        from flexswim.fmu.studies.plots import plot_run
+
+        if getattr(sim, "t", None) == 0:  # no step was run: no body placed, no wake
+            raise _NotWritten("the run was interrupted before its first step")
+        plot_run(result, path, fmt=plot_fmt)
+        print(f"flexswim: wrote {path}", file=sys.stderr)
+        return
+    from flexswim.fmu.studies import timeseries
+
+    series = timeseries.series_from_simulation(sim)
+    timeseries.write_timeseries(path, series, spec, timeseries.wake_snapshot(sim))
+    print(f"flexswim: wrote {path} ({len(series['t'])} rows)", file=sys.stderr)
+
+
+def _write_simulation(args: argparse.Namespace, spec, result: CaseResult, bar: ProgressBar, plot_fmt) -> int:
+    """simulate's outputs: the figure and the time series if asked for, then the result (JSON or
+    table), then the errors; the exit code (1: not converged or an output not written)."""
+    if not getattr(result, "interrupted", False):  # an interrupted run's bar stays where it was
+        bar(1.0, f"{'steady' if result.converged else 'stopped'} after {result.periods} periods")
     bar.close()
+    asked = [
+        (option, path)
+        for option, path in (("--plot", args.plot), ("--timeseries", args.timeseries))
+        if path is not None
+    ]
     errors = []
     sim = result.simulation
-    if sim is None and keep:  # answered without a run (a free swimmer that does not beat)
-        asked = [f"--plot {args.plot}"] * (args.plot is not None) + [f"--timeseries {args.timeseries}"] * (
-            args.timeseries is not None
-        )
-        errors += [f"cannot write {what}: {result.note}" for what in asked]
-    if sim is not None:
-        if args.plot is not None:
-            from flexswim.fmu.studies.plots import plot_run
-
-            try:
-                plot_run(result, args.plot, fmt=plot_fmt)
-                print(f"flexswim: wrote {args.plot}", file=sys.stderr)
-            except Exception as exc:  # whatever goes wrong with the figure, the result is printed
-                errors.append(f"cannot write --plot {args.plot}: {exc or type(exc).__name__}")
-        if args.timeseries is not None:
-            from flexswim.fmu.studies import timeseries
-
-            try:
-                series = timeseries.series_from_simulation(sim)
-                timeseries.write_timeseries(args.timeseries, series, spec, timeseries.wake_snapshot(sim))
-                print(f"flexswim: wrote {args.timeseries} ({len(series['t'])} rows)", file=sys.stderr)
-            except Exception as exc:  # as for the figure: the result is printed all the same
-                errors.append(f"cannot write --timeseries {args.timeseries}: {exc or type(exc).__name__}")
+    for option, path in asked:
+        try:
+            if sim is None:  # answered without a run (a free swimmer that does not beat)
+                raise _NotWritten(result.note)
+            _write_output(option, path, result, spec, plot_fmt)
+        except Exception as exc:  # whatever goes wrong with a file, the result is printed
+            errors.append(f"cannot write {option} {path}: {exc or type(exc).__name__}")
     doc = explain_tethered(result.document())
     if args.json:
         dump_json(doc)

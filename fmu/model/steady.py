@@ -108,6 +108,7 @@ def run(
     accelerate: bool = True,
     initial_speed: float | None = None,
     keep_simulation: bool = False,
+    stop: Callable[[], bool] | None = None,
 ) -> CaseResult:
     """Run ``spec`` to steady state; return its result.
 
@@ -120,6 +121,10 @@ def run(
     ``numerics.method = "linear"`` answers from linear theory (:func:`.linear.linear_result`) at once.
     keep_simulation: keep the Simulation in the result (``result.simulation``, never in its document),
         for figures and time series.
+    stop: asked before every solver step; once it answers True the run ends there, with the means
+        of the complete periods so far, ``failure`` saying it was interrupted and the extra field
+        ``interrupted`` True (the CLI's Ctrl-C: a request honoured between steps, never an exception
+        raised inside the numerics).
     """
     t_wall = time.perf_counter()
     if spec.numerics.method == "linear":
@@ -137,11 +142,11 @@ def run(
     from .simulation import Simulation
 
     sim = Simulation(spec, initial_speed=initial_speed)
-    approach = _Approach(sim, accelerate, progress)
+    approach = _Approach(sim, accelerate, progress, stop)
     approach.run()
     v = approach.verdict
     converged = approach.failure is None and not approach.fast and v.done and v.converged
-    extras = {}
+    extras: dict[str, Any] = {"interrupted": True} if approach.interrupted else {}
     if approach.fast or approach.fast_periods:  # the beat periods not physical (lowered axial mass)
         extras["fast_start_periods"] = approach.fast_periods or approach.periods
     result = summarise(
@@ -156,11 +161,14 @@ class _Approach:
     """The beat periods of one run to steady state: the accelerated start (if any), then the true
     inertia; each period judged by a :class:`.judge.SteadyJudge` (module docstring)."""
 
-    def __init__(self, sim: Simulation, accelerate: bool, progress: Progress | None):
+    def __init__(
+        self, sim: Simulation, accelerate: bool, progress: Progress | None, stop: Callable[[], bool] | None
+    ):
         spec = sim.spec
         L, rho = spec.body.length, spec.fluid.density
         fast_mass = FAST_MASS * rho * L * L
-        self.sim, self.progress = sim, progress
+        self.sim, self.progress, self.stop = sim, progress, stop
+        self.interrupted = False
         self.tolerance = spec.numerics.tolerance
         self.fast = accelerate and not sim.towed and spec.body.mass > fast_mass
         if self.fast:
@@ -191,6 +199,10 @@ class _Approach:
         sim, n = self.sim, self.sim.spec.numerics.steps_per_period
         reached = sim.frozen_vortices > 0
         for _ in range(n):
+            if self.stop is not None and self.stop():
+                self.interrupted = True
+                self.failure = f"interrupted after {self.periods} complete periods (t = {sim.t:.4g} s)"
+                return True
             sim.step()
         if not self.fast and not reached and sim.frozen_vortices > 0:
             # The first wake vortices froze during this period: a transient of the run itself.

@@ -108,15 +108,15 @@ def wake_snapshot(sim: Any) -> dict[str, Any]:
     """The last wake and body of a Simulation: {"t": s, "frozen": count, "x", "y": m, "gamma": m^2/s
     (every vortex, oldest first), "body_x", "body_y": m (the lattice's stations on the spine)}."""
     w = sim.flow.wake
-    body = sim.flow.body
+    body = sim.flow.body  # None before the first step (a run interrupted at once): no stations
     return {
         "t": float(sim.t),
         "frozen": int(w.first_active),
         "x": np.array(w.x[: w.n], dtype=float),
         "y": np.array(w.y[: w.n], dtype=float),
         "gamma": np.array(w.gamma[: w.n], dtype=float),
-        "body_x": np.array(body.x, dtype=float),
-        "body_y": np.array(body.y, dtype=float),
+        "body_x": np.array(body.x if body is not None else (), dtype=float),
+        "body_y": np.array(body.y if body is not None else (), dtype=float),
     }
 
 
