@@ -249,6 +249,10 @@ class Client:
         """One figure as PNG bytes."""
         return self._request("GET", f"/v1/jobs/{job_id}/figures/{name}.png").content
 
+    def timeseries(self, job_id: str, format: str = "csv") -> bytes:  # noqa: A002 - the route's name
+        """A finished simulation's time series as file bytes: ``format`` csv or hdf5."""
+        return self._request("GET", f"/v1/jobs/{job_id}/timeseries", params={"format": format}).content
+
     def events(self, job_id: str, timeout: float | None = None):
         """(event, {"id", "status", "progress"}) from the job's events stream, until it ends."""
         t = httpx.Timeout(self._http.timeout.connect, read=timeout) if timeout else httpx.Timeout(None)
@@ -356,6 +360,11 @@ class AsyncClient:
     async def figure(self, job_id: str, name: str) -> bytes:
         """One figure as PNG bytes."""
         return (await self._request("GET", f"/v1/jobs/{job_id}/figures/{name}.png")).content
+
+    async def timeseries(self, job_id: str, format: str = "csv") -> bytes:  # noqa: A002 - the route's name
+        """A finished simulation's time series as file bytes: ``format`` csv or hdf5."""
+        params = {"format": format}
+        return (await self._request("GET", f"/v1/jobs/{job_id}/timeseries", params=params)).content
 
     async def events(self, job_id: str, timeout: float | None = None):
         """Async iterator of (event, data) from the job's events stream, until it ends."""

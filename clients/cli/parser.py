@@ -202,6 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--offset", type=int, default=0, help="skip this many (default 0)")
     j.add_argument("--cancel", action="store_true", help="cancel job ID")
     j.add_argument("--delete", action="store_true", help="delete job ID (finished jobs only)")
+    j.add_argument(
+        "--download",
+        type=Path,
+        metavar="DIR",
+        help="write job ID's files into DIR: ID.json (the job), its figures (NAME.png), a simulation's time "
+        "series (ID.csv, ID.h5), a sweep's results.json and cases.csv",
+    )
     _add_service_options(j)
     j.set_defaults(func=remote.cmd_jobs)
 

@@ -8,6 +8,7 @@ found here or answered by the service with a 4xx (UsageError).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 from .errors import UsageError
 from .local import ProgressBar, dump_json, load_sweep_file, print_table
 from .options import spec_from_args, spec_given
+from .outputs import check_output_dir
 
 if TYPE_CHECKING:  # httpx (under the client) is an optional dependency: imported when first used
     from flexswim.clients.client import Client, Job
@@ -130,6 +132,35 @@ def cmd_submit(args: argparse.Namespace) -> int:
     return 0 if job.kind == "sweep" or result.get("converged") else 1
 
 
+def download_job(client: Client, job_id: str, folder: Path) -> list[Path]:
+    """Write job ``job_id``'s files into ``folder`` (made if missing): ID.json (the job document),
+    each figure as NAME.png, a simulation's time series as ID.csv and ID.h5, a finished sweep's
+    results.json and cases.csv (as `flexswim sweep --out` writes them); the paths written."""
+    job = client.get(job_id)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {f"{job.id}.json": (json.dumps(job.to_dict(), indent=1) + "\n").encode()}
+    for name in client.figures(job.id):
+        files[f"{name}.png"] = client.figure(job.id, name)
+    if job.kind == "simulation" and job.result is not None:
+        from flexswim.clients.client import ServiceError
+
+        try:
+            files[f"{job.id}.csv"] = client.timeseries(job.id, "csv")
+            files[f"{job.id}.h5"] = client.timeseries(job.id, "hdf5")
+        except ServiceError as exc:  # a result without a series: linear theory, a swimmer at rest
+            if exc.status != 404:
+                raise
+    written = []
+    for name, data in files.items():
+        (folder / name).write_bytes(data)
+        written.append(folder / name)
+    if job.kind == "sweep" and job.result is not None:
+        from flexswim.fmu.studies.sweep import write_outputs
+
+        written += write_outputs(job.result, folder, figures=False)
+    return written
+
+
 def cmd_jobs(args: argparse.Namespace) -> int:
     """flexswim jobs: list the jobs (under a header; "no jobs" when there are none), or show, cancel
     (--cancel) or delete (--delete) job ID."""
@@ -139,6 +170,16 @@ def cmd_jobs(args: argparse.Namespace) -> int:
         raise UsageError(f"{'--cancel' if args.cancel else '--delete'} needs a job ID")
     if args.id is not None and args.status is not None:
         raise UsageError("--status filters the list: give it without an ID")
+    if args.download is not None:
+        if args.id is None or args.cancel or args.delete:
+            raise UsageError("--download DIR needs a job ID, without --cancel or --delete")
+        check_output_dir(args.download, "--download")
+        written = _service(args, lambda c: download_job(c, args.id, args.download))
+        if args.json:
+            dump_json({"id": args.id, "files": [str(p) for p in written]})
+        else:
+            print("\n".join(str(p) for p in written))
+        return 0
     if args.id is None:
         jobs = _service(args, lambda c: c.list(status=args.status, limit=args.limit, offset=args.offset))
         if args.json:

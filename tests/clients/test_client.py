@@ -10,7 +10,7 @@ import httpx
 import pytest
 from flexswim.clients.cli import main
 from flexswim.clients.client import AsyncClient, CaseResult, Client, FitValue, Job, ServiceError, SweepResult
-from support.server import FAST, PROBLEM, _free_port, _start, _stop, _wait_healthy
+from support.server import FAST, PNG, PROBLEM, _free_port, _start, _stop, _wait_healthy
 
 pytestmark = pytest.mark.slow
 
@@ -120,6 +120,34 @@ def test_cli_submit_wait_and_jobs(url, capsys):
     assert mine
     assert main(["jobs", mine[0]["id"], "--url", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["result"]["St"] > 0
+
+
+def test_cli_jobs_download_writes_a_jobs_files(url, capsys, tmp_path):
+    # A simulation: the job, its figure and its time series (the same bytes as the routes give).
+    with Client(url) as c:
+        sim = c.wait(c.submit_simulation(_spec(0.09)).id)
+        sweep = c.wait(c.submit_sweep(cases=[_spec(a) for a in (0.04, 0.06, 0.08)]).id)
+        csv = c.timeseries(sim.id, "csv")
+    assert sim.status == sweep.status == "succeeded"
+    out = tmp_path / "sim"
+    assert main(["jobs", sim.id, "--download", str(out), "--url", url, "--json"]) == 0
+    files = {p.rsplit("/", 1)[1] for p in json.loads(capsys.readouterr().out)["files"]}
+    assert files == {f"{sim.id}.json", "transient.png", f"{sim.id}.csv", f"{sim.id}.h5"}
+    assert json.loads((out / f"{sim.id}.json").read_text())["result"]["St"] == sim.result["St"]
+    assert (out / f"{sim.id}.csv").read_bytes() == csv and (out / "transient.png").read_bytes()[:4] == PNG[:4]
+    assert (out / f"{sim.id}.h5").read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"
+    # A sweep: the job, its figures, and results.json and cases.csv as `flexswim sweep --out` writes them.
+    out = tmp_path / "sweep"
+    assert main(["jobs", sweep.id, "--download", str(out), "--url", url]) == 0
+    listed = capsys.readouterr().out.split()
+    assert {f"{sweep.id}.json", "results.json", "cases.csv", "st_vs_astar.png"} <= {
+        p.rsplit("/", 1)[1] for p in listed
+    }
+    assert json.loads((out / "results.json").read_text())["fit"]["p"]["n"] == 3
+    # Bad use: no ID, or with --cancel.
+    assert main(["jobs", "--download", str(out), "--url", url]) == 2
+    assert main(["jobs", sweep.id, "--cancel", "--download", str(out), "--url", url]) == 2
+    assert "--download DIR needs a job ID" in capsys.readouterr().err
 
 
 def test_cli_errors(url, capsys):
