@@ -131,7 +131,19 @@ def _simulate_outputs(args: argparse.Namespace, spec) -> tuple[str | None, str |
                 f"{option} needs the panel method: linear theory (--method linear) has no transient"
             )
         check_output_file(path, option)
-    check_distinct({"--plot": args.plot, "--timeseries": args.timeseries})
+    if args.animate is not None:
+        from flexswim.fmu.studies.animation import animation_format
+
+        try:
+            animation_format(args.animate)
+        except ValueError as exc:
+            raise UsageError(f"--animate {exc}") from exc
+        if spec.numerics.method == "linear":
+            raise UsageError("--animate needs the panel method: linear theory (--method linear) has no wake")
+        if not 1 <= args.frames_per_period <= 100:
+            raise UsageError(f"--frames-per-period {args.frames_per_period}: allowed 1 to 100")
+        check_output_file(args.animate, "--animate")
+    check_distinct({"--plot": args.plot, "--timeseries": args.timeseries, "--animate": args.animate})
     return formats[0], formats[1]
 
 
@@ -180,10 +192,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         spec = spec_from_args(args)
         plot_fmt, series_fmt = _simulate_outputs(args, spec)
         bar = ProgressBar()
-        keep = plot_fmt is not None or series_fmt is not None
+        keep = plot_fmt is not None or series_fmt is not None or args.animate is not None
+        recorder = None
+        if args.animate is not None:
+            from flexswim.fmu.studies.animation import WakeRecorder
+
+            recorder = WakeRecorder(args.frames_per_period)
         result = run(
-            spec, progress=bar, accelerate=not args.cold_start, keep_simulation=keep, stop=interrupt.is_set
+            spec,
+            progress=bar,
+            accelerate=not args.cold_start,
+            keep_simulation=keep,
+            stop=interrupt.is_set,
+            observe=recorder,
         )
+        result._recorder = recorder  # for --animate (a private attribute: never in the document)
         code = _write_simulation(args, spec, result, bar, plot_fmt)
     return EXIT_INTERRUPTED if getattr(result, "interrupted", False) else code
 
@@ -203,6 +226,15 @@ def _write_output(option: str, path, result: CaseResult, spec, plot_fmt) -> None
         plot_run(result, path, fmt=plot_fmt)
         print(f"flexswim: wrote {path}", file=sys.stderr)
         return
+    if option == "--animate":
+        from flexswim.fmu.studies.animation import write_animation
+
+        rec = sim.records()
+        n = write_animation(
+            result._recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
+        )
+        print(f"flexswim: wrote {path} ({n} frames)", file=sys.stderr)
+        return
     from flexswim.fmu.studies import timeseries
 
     series = timeseries.series_from_simulation(sim)
@@ -216,11 +248,8 @@ def _write_simulation(args: argparse.Namespace, spec, result: CaseResult, bar: P
     if not getattr(result, "interrupted", False):  # an interrupted run's bar stays where it was
         bar(1.0, f"{'steady' if result.converged else 'stopped'} after {result.periods} periods")
     bar.close()
-    asked = [
-        (option, path)
-        for option, path in (("--plot", args.plot), ("--timeseries", args.timeseries))
-        if path is not None
-    ]
+    outputs = (("--plot", args.plot), ("--timeseries", args.timeseries), ("--animate", args.animate))
+    asked = [(option, path) for option, path in outputs if path is not None]
     errors = []
     sim = result.simulation
     for option, path in asked:

@@ -120,6 +120,20 @@ def build_parser() -> argparse.ArgumentParser:
         "its unit, the spec as an attribute and the last wake (see flexswim.fmu.studies.timeseries)",
     )
     s.add_argument(
+        "--animate",
+        type=Path,
+        metavar="FILE.gif|mp4",
+        help="write the wake in motion: the body and its vortices (coloured by circulation) in a window "
+        "that follows the swimmer, over the speed trace; GIF or MP4 (H.264) by the extension",
+    )
+    s.add_argument(
+        "--frames-per-period",
+        type=int,
+        default=4,
+        metavar="N",
+        help="frames of --animate per beat period, 1 to 100 (default 4; a 12-frames-per-second file)",
+    )
+    s.add_argument(
         "--cold-start",
         action="store_true",
         help="start at the true mass (default: a lowered-mass first phase, same steady state, faster)",

@@ -109,6 +109,7 @@ def run(
     initial_speed: float | None = None,
     keep_simulation: bool = False,
     stop: Callable[[], bool] | None = None,
+    observe: Callable[[Simulation], None] | None = None,
 ) -> CaseResult:
     """Run ``spec`` to steady state; return its result.
 
@@ -125,6 +126,8 @@ def run(
         of the complete periods so far, ``failure`` saying it was interrupted and the extra field
         ``interrupted`` True (the CLI's Ctrl-C: a request honoured between steps, never an exception
         raised inside the numerics).
+    observe: called with the Simulation after every solver step (a wake recorder for an animation:
+        flexswim.fmu.studies.animation.WakeRecorder).
     """
     t_wall = time.perf_counter()
     if spec.numerics.method == "linear":
@@ -142,7 +145,7 @@ def run(
     from .simulation import Simulation
 
     sim = Simulation(spec, initial_speed=initial_speed)
-    approach = _Approach(sim, accelerate, progress, stop)
+    approach = _Approach(sim, accelerate, progress, stop, observe)
     approach.run()
     v = approach.verdict
     converged = approach.failure is None and not approach.fast and v.done and v.converged
@@ -162,12 +165,17 @@ class _Approach:
     inertia; each period judged by a :class:`.judge.SteadyJudge` (module docstring)."""
 
     def __init__(
-        self, sim: Simulation, accelerate: bool, progress: Progress | None, stop: Callable[[], bool] | None
+        self,
+        sim: Simulation,
+        accelerate: bool,
+        progress: Progress | None,
+        stop: Callable[[], bool] | None,
+        observe: Callable[[Simulation], None] | None = None,
     ):
         spec = sim.spec
         L, rho = spec.body.length, spec.fluid.density
         fast_mass = FAST_MASS * rho * L * L
-        self.sim, self.progress, self.stop = sim, progress, stop
+        self.sim, self.progress, self.stop, self.observe = sim, progress, stop, observe
         self.interrupted = False
         self.tolerance = spec.numerics.tolerance
         self.fast = accelerate and not sim.towed and spec.body.mass > fast_mass
@@ -204,6 +212,8 @@ class _Approach:
                 self.failure = f"interrupted after {self.periods} complete periods (t = {sim.t:.4g} s)"
                 return True
             sim.step()
+            if self.observe is not None:
+                self.observe(sim)
         if not self.fast and not reached and sim.frozen_vortices > 0:
             # The first wake vortices froze during this period: a transient of the run itself.
             # Judge the steady state only on the periods after it.
