@@ -23,15 +23,17 @@ source with the same compiler (it is compiled from its own folder, so no path en
 
 Status fronts (``status_shim.c`` for FMI 2.0, ``status_shim3.c`` for FMI 3.0): pythonfmu 0.7's
 and pythonfmu3 0.3's wrappers report every refusal as fmiFatal, and filter error messages by the
-host's debug-logging setting (pythonfmu) or its categories (pythonfmu3). The build compiles a
-small C library with the machine's compiler (``$CC``, else ``cc``) and makes it the FMU's Linux
-binary, with the wrapper beside it as ``Swimmer.pythonfmu.so``: a refusal is then fmiError with
-its reason logged whatever the host's debug-logging setting, and the wrapper's exit-time release
-of freed memory (pythonfmu issue 229) is mended. The FMI 3.0 front's forwarding functions are
-generated from the FMI 3.0 header pythonfmu3 ships (``status_shim3.py``). Without a working
-compiler the build warns and ships the wrapper's binary alone (refusals stay fmiFatal, reasons
-still go to stderr). Other platforms' binaries (pythonfmu's Windows DLL) are the wrappers'
-alone.
+host's debug-logging setting (pythonfmu) or its categories (pythonfmu3). A small C library, the
+front, becomes the FMU's Linux x86-64 binary, with the wrapper beside it as ``Swimmer.pythonfmu.so``:
+a refusal is then fmiError with its reason logged whatever the host's debug-logging setting, and
+the wrapper's exit-time release of freed memory (pythonfmu issue 229) is mended. The FMI 3.0
+front's forwarding functions are generated from the FMI 3.0 header pythonfmu3 ships
+(``status_shim3.py``). The package carries both fronts prebuilt for Linux x86-64 (glibc), and the
+build uses them when they were compiled from these sources, so no compiler is needed and the FMU's
+bytes do not depend on the machine's; otherwise it compiles the front with ``$CC`` (else ``cc``) on
+a Linux x86-64 machine (``fronts.py``). With neither, the build warns and ships the wrapper's binary
+alone (refusals stay fmiFatal, reasons still go to stderr). The other platforms' binaries the
+wrappers carry (Windows x86-64) are theirs alone, with no front.
 """
 
 from __future__ import annotations
@@ -39,10 +41,8 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import shlex
 import shutil
 import stat
-import subprocess
 import sys
 import tempfile
 import time
@@ -53,7 +53,8 @@ from pathlib import Path
 
 from flexswim.fmu import model
 
-from . import status_shim3, swimmer_core
+from . import fronts, swimmer_core
+from .fronts import compile_status_shim  # noqa: F401  (the build's compile step, used by the tests)
 
 MODEL_NAME = "Swimmer"
 BUNDLED_MODEL = swimmer_core.BUNDLED_MODEL
@@ -174,40 +175,23 @@ def make_reproducible(fmu: Path) -> None:
 
 
 # The status front of each FMI version: its C source, and the folder of the FMU's Linux binary.
-SHIM_SOURCES = {2: "status_shim.c", 3: status_shim3.SOURCE}
+SHIM_SOURCES = fronts.SOURCES
 LINUX_FOLDERS = {2: "binaries/linux64", 3: "binaries/x86_64-linux"}
 SHIM_SOURCE = SHIM_SOURCES[2]
 
 
-def compile_status_shim(dest: Path, fmi: int = 2) -> Path:
-    """Compile the status front of FMI version ``fmi`` into ``dest`` (a shared library):
-    status_shim.c, or status_shim3.c with its forwards generated from the FMI 3.0 header
-    (status_shim3.py). CalledProcessError/OSError on failure."""
-    here = Path(__file__).resolve().parent
-    folder = here if fmi == 2 else status_shim3.write_sources(Path(dest).resolve().parent / "front3").parent
-    compiler = shlex.split(os.environ.get("CC") or "cc")
-    flags = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden"]
-    # Run in the source's folder with its bare name: no path of this machine enters the binary.
-    cmd = [*compiler, *flags, "-o", str(Path(dest).resolve()), SHIM_SOURCES[fmi], "-ldl", "-lpthread"]
-    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=folder)
-    return dest
-
-
 def _front_with_status_shim(fmu: Path, tmp: Path, model_name: str = MODEL_NAME, fmi: int = 2) -> None:
     # Rewrite the FMU: pythonfmu's Linux binary NAME.so becomes NAME.pythonfmu.so (the name
-    # the front loads), the compiled front takes its place.
+    # the front loads), the front (prebuilt or compiled) takes its place.
     linux_binary = f"{LINUX_FOLDERS[fmi]}/{model_name}.so"
     wrapper_binary = f"{LINUX_FOLDERS[fmi]}/{model_name}.pythonfmu.so"
-    try:
-        shim = compile_status_shim(tmp / f"shim{fmi}.so", fmi)
-    except (OSError, subprocess.CalledProcessError) as exc:
-        detail = getattr(exc, "stderr", None) or exc
+    shim, how = fronts.front_binary(tmp, fmi)
+    if shim is None:
         wrapper = "pythonfmu" if fmi == 2 else "pythonfmu3"
         warnings.warn(
-            f"the FMU's status front (fmu/fmi/{SHIM_SOURCES[fmi]}) did not compile "
-            f"({str(detail).strip()[:300]}); the FMU ships {wrapper}'s binary alone: refusals are "
-            f"fmi{fmi}Fatal and their reasons reach the host's log only under debug logging (they "
-            "still go to stderr)",
+            f"the FMU's status front (fmu/fmi/{SHIM_SOURCES[fmi]}): {how}; the FMU ships {wrapper}'s "
+            f"binary alone: refusals are fmi{fmi}Fatal and their reasons reach the host's log only "
+            "under debug logging (they still go to stderr)",
             stacklevel=3,
         )
         return

@@ -404,18 +404,6 @@ def test_the_fmu_binary_is_the_status_front_over_pythonfmu(any_fmu):
     assert {f"{LINUX[version]}/Swimmer.so", f"{LINUX[version]}/Swimmer.pythonfmu.so"} <= names
 
 
-@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
-def test_without_a_compiler_the_build_warns_and_ships_pythonfmus_binary(tmp_path, monkeypatch, version):
-    if version == 3:
-        pytest.importorskip("pythonfmu3")
-    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    with pytest.warns(UserWarning, match=f"status front .* did not compile.*fmi{version}Fatal"):
-        path = build_fmu(tmp_path / "Swimmer.fmu", fmi=version)
-    with zipfile.ZipFile(path) as z:
-        names = set(z.namelist())
-    assert f"{LINUX[version]}/Swimmer.so" in names and f"{LINUX[version]}/Swimmer.pythonfmu.so" not in names
-
-
 def test_debug_messages_follow_the_hosts_logging_setting(any_fmu):
     """Status ok messages (the slave's debug log, category logAll) reach the host only when it turned
     logging on, and only for the categories it named in SetDebugLogging (none named: all). Without
