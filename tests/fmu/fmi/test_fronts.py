@@ -1,8 +1,10 @@
 """The status fronts' binaries (fmu.fmi.fronts): prebuilt for Linux x86-64, compiled where needed.
 
 References: the sources (the manifest's recipe digest, the functions they export), the committed
-binaries' bytes (a compile with the compiler the manifest names gives them exactly), and the FMUs
-built with and without a compiler.
+binaries' bytes (a compile with the compiler the manifest names gives them exactly), the FMUs
+built with and without a compiler, and the FMU a user without a compiler builds from the installed
+wheel (its binary is the prebuilt front, and it refuses a bad input with fmiError as only the front
+does; pythonfmu's wrapper alone answers fmiFatal).
 """
 
 from __future__ import annotations
@@ -11,9 +13,12 @@ import ctypes
 import hashlib
 import json
 import logging
+import os
 import re
 import shutil
 import subprocess
+import sys
+import sysconfig
 import warnings
 import zipfile
 from pathlib import Path
@@ -25,8 +30,10 @@ pytest.importorskip("pythonfmu")
 pytest.importorskip("pythonfmu3")
 
 from flexswim.fmu.fmi import build, fronts  # noqa: E402
-from test_fmu import LINUX  # noqa: E402  (same folder, on sys.path under pytest)
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from test_fmu import ERROR, LINUX, Slave  # noqa: E402  (same folder, on sys.path under pytest)
 
+ROOT = Path(__file__).resolve().parents[3]
 COMPILERS = ("cc", "gcc", "clang")
 VERSIONS = pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 
@@ -228,3 +235,90 @@ def test_the_front_is_compiled_on_linux_x86_64_only(tmp_path, monkeypatch):
     assert fronts.host_platform() is None
     with pytest.raises(OSError, match="built for x86_64-linux.*aarch64"):
         fronts.compile_status_shim(tmp_path / "front.so", 2)
+
+
+# The wheel, installed where no compiler can be found (issue 26, acceptance 5).
+
+
+def _venv_with_the_wheel(tmp_path: Path) -> tuple[Path, Path]:
+    """Build the wheel, install it (--no-deps) into a fresh virtual environment that sees the
+    development environment's packages through a .pth line (as tests/test_packaging.py does)."""
+    wheels = tmp_path / "wheels"
+    p = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(wheels), str(ROOT)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    (wheel,) = wheels.glob("flexswim-*.whl")
+    env_dir = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
+    py = env_dir / "bin" / "python"
+    purelib = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    Path(purelib, "flexswim_test_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    p = subprocess.run(
+        [str(py), "-m", "pip", "install", "--quiet", "--no-deps", str(wheel)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    return env_dir, wheel
+
+
+@pytest.mark.slow
+def test_the_installed_wheel_builds_fmus_with_the_front_where_no_compiler_is(tmp_path):
+    env_dir, wheel = _venv_with_the_wheel(tmp_path)
+    # A pure wheel: the prebuilt fronts are the FMU's content for its Linux folder, not this Python's.
+    assert wheel.name.endswith("-py3-none-any.whl")
+    with zipfile.ZipFile(wheel) as z:
+        packed = {n: z.read(n) for n in z.namelist() if "/fmi/prebuilt/" in n}
+    assert packed["flexswim/fmu/fmi/prebuilt/manifest.json"] == fronts.MANIFEST.read_bytes()
+    for fmi in (2, 3):
+        assert packed[f"flexswim/fmu/fmi/prebuilt/{fronts.BINARIES[fmi]}"] == committed(fmi)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "CC")}
+    env["PATH"] = str(env_dir / "bin")  # the venv's python, pip and flexswim: no C compiler
+    assert not any(shutil.which(c, path=env["PATH"]) for c in COMPILERS)
+    for fmi in (2, 3):
+        out = work / f"fmi{fmi}" / "Swimmer.fmu"
+        cmd = [str(env_dir / "bin" / "flexswim"), "fmu", "build", "--fmi", str(fmi), "-o", str(out)]
+        p = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env, timeout=300)
+        assert p.returncode == 0, p.stderr[-3000:]
+        assert "warning" not in p.stderr, p.stderr  # the CLI prints each build warning as a line
+        with zipfile.ZipFile(out) as z:
+            assert z.read(f"{LINUX[fmi]}/Swimmer.so") == committed(fmi)
+            assert f"{LINUX[fmi]}/Swimmer.pythonfmu.so" in z.namelist()
+        _check_the_front_answers(out)
+
+
+def _check_the_front_answers(fmu: Path) -> None:
+    """A few steps in fmpy, then refusals as fmiError: an input out of range at DoStep (pythonfmu's
+    wrapper alone answers fmi2Fatal; pythonfmu3's fmi3Error), an invalid mode at initialisation
+    (either wrapper alone: fmiFatal, measured on FMUs built with a stale manifest and no compiler)."""
+    slave = Slave(fmu).init()
+    try:
+        for _ in range(3):
+            assert slave.step(0.1) == 0
+        assert slave.outputs()["x"] != 0.0
+        slave.set("amplitude", 0.9)  # A* = 0.9 > 0.5
+        assert slave.step(0.1) == ERROR
+        assert any("input rejected" in m and "amplitude" in m for _, m in slave.messages)
+    finally:
+        slave.close()
+    slave = Slave(fmu, {"motion": "dragged"})
+    try:
+        with pytest.raises(FMICallException) as refused:
+            slave.init()
+        assert refused.value.status == ERROR
+    finally:
+        slave.close()
