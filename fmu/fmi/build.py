@@ -18,8 +18,9 @@ one derived from the model version and the model description without GUID and da
 (:func:`fmu_guid`), the date by $SOURCE_DATE_EPOCH if set, else 1980-01-01 (the archive's earliest),
 and rewrites the archive with its entries sorted, that one time stamp and fixed permissions
 (:func:`make_reproducible`), stored uncompressed as pythonfmu stores them (a deflated archive would
-also depend on the machine's zlib). The status front compiles to the same bytes from the same
-source with the same compiler (it is compiled from its own folder, so no path enters it).
+also depend on the machine's zlib). The status front is the package's prebuilt binary, the same
+on every machine whatever its compiler; where it is compiled instead, the same source with the same
+compiler gives the same bytes (it is compiled in its own folder, so no path enters it).
 
 Status fronts (``status_shim.c`` for FMI 2.0, ``status_shim3.c`` for FMI 3.0): pythonfmu 0.7's
 and pythonfmu3 0.3's wrappers report every refusal as fmiFatal, and filter error messages by the
