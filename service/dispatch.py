@@ -101,7 +101,7 @@ class Dispatcher:
                 [job_id for job_id, _, _ in calls],
                 [i for _, _, i in calls],
                 [json.dumps(state.cases[i]["spec"]) for _, state, i in calls],
-                [state.kind == "simulation" for _, state, _ in calls],
+                [_figures(state, i) for _, state, i in calls],
                 [self.time_limit] * len(calls),
                 key=[f"flexswim-{job_id}-{i}-{stamp}" for job_id, _, i in calls],
                 pure=False,
@@ -115,3 +115,11 @@ class Dispatcher:
                 state.futures[i] = fut
         for (job_id, _, i), fut in zip(calls, futures, strict=True):
             self.on_future(job_id, i, fut)
+
+
+def _figures(state: Running, case: int) -> bool | str:
+    """The task's ``figure`` argument for a case: a simulation's figure and time series (True), and
+    its wake's animation ("animate") when the job asked for one; nothing for a sweep's case."""
+    if state.kind != "simulation":
+        return False
+    return "animate" if state.cases[case].get("animate") else True

@@ -45,10 +45,11 @@ class FigureStore(Database):
             "UPDATE figures SET png = ?, data = NULL WHERE job_id = ? AND name = ?", (png, job_id, name)
         )
 
-    def figure_names(self, job_id: str) -> list[str]:
+    def figure_names(self, job_id: str, data: bool = False) -> list[str]:
+        """The job's figures' names; with ``data``, also those of its stored data (a leading _)."""
         with self._lock:
             cur = self._db.execute("SELECT name FROM figures WHERE job_id = ? ORDER BY name", (job_id,))
-            return [r[0] for r in cur.fetchall() if not r[0].startswith("_")]  # _: data, not figures
+            return [r[0] for r in cur.fetchall() if data or not r[0].startswith("_")]  # _: data, not figures
 
     def add_figures(self, job_id: str, figures: Figures) -> None:
         """Add (or replace) figures of an ended job, e.g. those drawn after a cancellation."""

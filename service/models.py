@@ -51,12 +51,20 @@ class SimulationJob(JobModel):
     what: ClassVar[str] = "a simulation job"
     kind: Literal["simulation"]
     spec: SpecIn = Field(default_factory=Spec, description="the simulation; defaults: the paper's setup")
+    animate: bool = Field(
+        False,
+        description="also record the wake (4 frames per beat period) and draw its animation, a GIF at "
+        "GET /v1/jobs/{id}/animation (some seconds more per job)",
+    )
 
     def specs(self) -> list[tuple[str, str | None, Spec]]:
         return [("spec", None, self.spec)]
 
     def normalised(self) -> dict:
-        return {"kind": "simulation", "spec": self.spec.model_dump(mode="json")}
+        # "animate" only when asked for: the bodies (and so the jobs they name) of before are unchanged.
+        return {"kind": "simulation", "spec": self.spec.model_dump(mode="json")} | (
+            {"animate": True} if self.animate else {}
+        )
 
 
 class PresetSweepJob(JobModel):

@@ -228,7 +228,8 @@ class Runner:
         :mod:`.dispatch`). If the scheduler cannot be reached, its cases are resubmitted when it is
         back (as cases lost with the scheduler are)."""
         body = job["body"]
-        cases = [{"spec": body["spec"]}] if job["kind"] == "simulation" else body["cases"]
+        simulation = [{"spec": body.get("spec"), "animate": bool(body.get("animate"))}]
+        cases = simulation if job["kind"] == "simulation" else body["cases"]
         state = Running(job["kind"], cases)
         with self.state.lock:
             if job["id"] in self.state.jobs:  # told twice (run_held read again after an error): runs once

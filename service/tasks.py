@@ -17,6 +17,7 @@ from typing import Any
 log = logging.getLogger("flexswim.service")
 
 TOPIC = "flexswim-progress"
+ANIMATION = "_animation"  # the stored GIF of a job that asked for one (GET /v1/jobs/{id}/animation)
 # The figure-table name of a simulation's time series (HDF5 bytes); a leading _ keeps it out of the
 # job's figure list.
 TIMESERIES = "_timeseries"
@@ -53,13 +54,14 @@ def jsonable(obj: Any) -> Any:
 
 
 def run_case_task(
-    job_id: str, case: int, spec_json: str, figure: bool = False, time_limit: float | None = None
+    job_id: str, case: int, spec_json: str, figure: bool | str = False, time_limit: float | None = None
 ) -> dict:
     """Run one spec to steady state in a worker. Never raises: a failure, a cancellation or the time
     limit (wall time [s]; None: none) is a result. With ``figure`` the result carries the data of the
     transient figure under "_figures" (the runner moves it into the store's figure table), and
     "_cancel_event" says whether the scheduler was asked about the job's cancel event (a task
-    shorter than POLL_INTERVAL never asks, and leaves nothing there to tidy)."""
+    shorter than POLL_INTERVAL never asks, and leaves nothing there to tidy). ``figure`` = "animate"
+    also records the wake and stores its animation (a GIF, under ANIMATION)."""
     from distributed import Event, get_client, get_worker
     from flexswim.fmu.studies.sweep import run_case
 
@@ -97,7 +99,18 @@ def run_case_task(
     try:
         progress(0.0)
         # The one case runner of the sweeps: a failure (the time limit included) is a result.
-        result = run_case(spec_json, progress=progress, keep_simulation=figure, reraise=(JobCancelled,))
+        recorder = None
+        if figure == "animate":
+            from flexswim.fmu.studies.animation import WakeRecorder
+
+            recorder = WakeRecorder()
+        result = run_case(
+            spec_json,
+            progress=progress,
+            keep_simulation=bool(figure),
+            reraise=(JobCancelled,),
+            observe=recorder,
+        )
     except JobCancelled:
         return {"cancelled": True}
     finally:
@@ -119,6 +132,29 @@ def run_case_task(
             )
         except Exception:  # noqa: BLE001 - as for the figure
             log.exception("job %s: time series", job_id)
+        gif = _animation(recorder, sim, job_id) if recorder is not None and recorder.frames else None
+        if gif is not None:
+            figures[ANIMATION] = gif
     doc = result.document()
     doc["worker"] = worker.address  # provenance: which Dask worker computed it
     return jsonable(doc) | {"_figures": figures, "_cancel_event": polled.is_set()}
+
+
+def _animation(recorder: Any, sim: Any, job_id: str) -> bytes | None:
+    """The recorder's frames as GIF bytes (None, logged, if they cannot be drawn)."""
+    import tempfile
+    from pathlib import Path
+
+    from flexswim.fmu.studies.animation import write_animation
+
+    rec = sim.records()
+    try:
+        with tempfile.TemporaryDirectory(prefix="flexswim-animation-") as tmp:
+            path = Path(tmp) / "wake.gif"
+            write_animation(
+                recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
+            )
+            return path.read_bytes()
+    except Exception:  # noqa: BLE001 - an animation that cannot be made leaves the result intact
+        log.exception("job %s: animation", job_id)
+        return None

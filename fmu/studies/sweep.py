@@ -39,6 +39,7 @@ def run_case(
     progress: Callable[..., None] | None = None,
     keep_simulation: bool = False,
     reraise: tuple[type[BaseException], ...] = (),
+    observe: Callable[..., None] | None = None,
 ) -> CaseResult:
     """Run one case to steady state (in a worker, for the CLI's sweeps and the service alike).
 
@@ -46,6 +47,7 @@ def run_case(
     an exception it raises whose type is in ``reraise`` (a cancellation, a time limit) propagates.
     Anything else never raises: a failure is a result with ``converged: false`` and its reason.
     keep_simulation: keep the Simulation in the result (``result.simulation``) for figures.
+    observe: called with the Simulation after every solver step (steady.run's; a wake recorder).
     """
     from flexswim.fmu.model.steady import run
 
@@ -53,7 +55,7 @@ def run_case(
     try:
         if not isinstance(spec, Spec):
             spec = Spec.model_validate_json(spec)
-        return run(spec, progress=progress, keep_simulation=keep_simulation)
+        return run(spec, progress=progress, keep_simulation=keep_simulation, observe=observe)
     except reraise:
         raise
     except Exception as exc:  # a worker must report, not crash

@@ -1,5 +1,6 @@
 """A job's figures and data: GET /v1/jobs/{id}/figures (their names), /v1/jobs/{id}/figures/{name}.png,
-and a simulation's time series, GET /v1/jobs/{id}/timeseries (CSV or HDF5)."""
+a simulation's time series, GET /v1/jobs/{id}/timeseries (CSV or HDF5), and the animation of its
+wake, GET /v1/jobs/{id}/animation (a GIF, for a simulation submitted with "animate": true)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from fastapi import APIRouter, Query, Response
 
 from ..deps import JobDep, OwnerDep, StoreDep
 from ..problems import INVALID, NOT_FOUND, UNAUTHORIZED, Problem, problem_doc, shown
-from ..tasks import TIMESERIES
+from ..tasks import ANIMATION, TIMESERIES
 
 router = APIRouter(prefix="/v1/jobs")
 
@@ -22,9 +23,14 @@ TIMESERIES_TYPES = {"csv": "text/csv; charset=utf-8", "hdf5": "application/x-hdf
 def list_figures(job: JobDep, store: StoreDep) -> dict:
     """The job's figures: `transient` for a simulation (speed transient and a body/wake snapshot),
     the sweep figures of studies.figures for a sweep (those its cases have data for). Written when the
-    job succeeds."""
+    job succeeds. `animation`: the URL of its wake's animation, or null if it has none."""
     names = store.figure_names(job["id"])
-    return {"names": names, "urls": [f"/v1/jobs/{job['id']}/figures/{n}.png" for n in names]}
+    animation = ANIMATION in store.figure_names(job["id"], data=True)
+    return {
+        "names": names,
+        "urls": [f"/v1/jobs/{job['id']}/figures/{n}.png" for n in names],
+        "animation": f"/v1/jobs/{job['id']}/animation" if animation else None,
+    }
 
 
 @router.head("/{job_id}/figures/{name}.png", include_in_schema=False)
@@ -94,3 +100,30 @@ def get_timeseries(
         media_type=TIMESERIES_TYPES[format],
         headers={"Content-Disposition": f'attachment; filename="{name}"', "Cache-Control": "max-age=3600"},
     )
+
+
+@router.head("/{job_id}/animation", include_in_schema=False)
+@router.get(
+    "/{job_id}/animation",
+    response_class=Response,
+    responses={
+        200: {"content": {"image/gif": {}}, "description": "the wake in motion, over the speed trace"},
+        **UNAUTHORIZED,
+        404: problem_doc("no such job, or no animation (not asked for, or not finished)"),
+    },
+)
+def get_animation(job: JobDep, store: StoreDep, who: OwnerDep) -> Response:
+    """The animation of a simulation job's wake (the body and its vortices coloured by circulation in
+    a window that follows the swimmer, over the speed trace; 4 frames per beat period), as `flexswim
+    simulate --animate wake.gif` draws it. There is one for a job submitted with ``"animate": true``,
+    once it has finished."""
+    data = store.figure(job["id"], ANIMATION, who)
+    if not isinstance(data, bytes):
+        if job["kind"] != "simulation":
+            why = "only a simulation job has one"
+        elif not job["body"].get("animate"):
+            why = 'it was not asked for (submit with "animate": true)'
+        else:
+            why = f"the job is {job['status']}"
+        raise Problem(404, f"job {job['id']} has no animation: {why}")
+    return Response(data, media_type="image/gif", headers={"Cache-Control": "max-age=3600"})

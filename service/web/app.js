@@ -393,12 +393,18 @@ function simulationForm(schemas) {
     h("h3", { id: "simulation-title" }, "A simulation"),
     h("p", { class: "muted" }, "Every field starts at its default (the paper's turbulent-regime swimmer); units in brackets."),
     Object.entries(spec.properties).map(([name, prop]) => section(name, prop, schemas)),
+    h("div", { class: "field flag" },
+      h("label", { for: "f-animate" }, "animate the wake"),
+      h("input", { id: "f-animate", name: "animate", type: "checkbox", "aria-describedby": "h-animate" }),
+      h("p", { id: "h-animate", class: "hint" }, schemas.SimulationJob.properties.animate.description)),
     h("p", { id: "e-form", class: "error", role: "alert", tabindex: "-1" }),
     h("button", { type: "submit" }, "Run simulation"),
   );
   form.addEventListener("submit", (event) => {
     event.preventDefault();
-    submit(form, { kind: "simulation", spec: collectSpec(form) }, "spec.", "e-form");
+    const body = { kind: "simulation", spec: collectSpec(form) };
+    if (byId("f-animate").checked) body.animate = true;
+    submit(form, body, "spec.", "e-form");
   });
   return form;
 }
@@ -822,6 +828,17 @@ async function figuresSection(job, into) {
   into.replaceChildren(h("div", { class: "figures" }, figures));
 }
 
+// The wake's animation, where the job has one (submitted with "animate"): a section after the figures.
+async function animationSection(job, main) {
+  const { animation: path } = await apiJson(`/v1/jobs/${encodeURIComponent(job.id)}/figures`);
+  if (!path) return;
+  const img = h("img", { alt: `the wake of job ${job.id} in motion, over its speed trace`, class: "figure", id: "animation" });
+  blobUrl(path).then((url) => (img.src = url));
+  main.append(h("section", { class: "card", "aria-labelledby": "anim-title" },
+    h("h2", { id: "anim-title" }, "Wake in motion"), h("figure", {}, img,
+      h("figcaption", {}, "Body and wake vortices (coloured by circulation) in a window that follows the swimmer; 4 frames per beat period."))));
+}
+
 function jobHeader(job) {
   return [
     h("p", { class: "crumbs" }, h("a", { href: "/" }, "← all jobs")),
@@ -876,6 +893,7 @@ async function jobPage(main, jobId) {
       );
       timeseriesPlot(job, plot);
       figuresSection(job, figures).catch((e) => figures.replaceChildren(h("p", { class: "error" }, String(e))));
+      animationSection(job, main).catch(() => {});
     } else {
       const figures = h("div", {}, h("p", { class: "muted" }, "Loading figures…"));
       const csv = URL.createObjectURL(new Blob([casesCsv(job.result.cases)], { type: "text/csv" }));

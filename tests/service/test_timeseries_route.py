@@ -74,3 +74,26 @@ def test_a_sweep_has_no_time_series(server):
     assert "only a simulation job has one" in r.json()["detail"]
     bad = server.get(f"/v1/jobs/{job['id']}/timeseries", params={"format": "xlsx"})
     assert bad.status_code == 422 and bad.json()["errors"][0]["field"] == "format"
+
+
+def test_a_simulation_submitted_with_animate_has_its_wake_animation(server):
+    from PIL import Image
+
+    quick = {"gait": {"amplitude": 0.2}, "numerics": FAST}
+    job = server.post("/v1/jobs", json={"kind": "simulation", "spec": quick, "animate": True}).json()
+    done = _wait(server, job["id"], timeout=120)
+    assert done["status"] == "succeeded"
+    r = server.get(f"/v1/jobs/{job['id']}/animation")
+    assert r.status_code == 200 and r.headers["content-type"] == "image/gif"
+    with Image.open(io.BytesIO(r.content)) as gif:  # 4 frames per beat period over the run
+        assert gif.n_frames == 4 * done["result"]["periods"]
+    assert server.head(f"/v1/jobs/{job['id']}/animation").status_code == 200
+    # The same spec without "animate" is another job (its body is as before), with no animation.
+    plain = server.post("/v1/jobs", json={"kind": "simulation", "spec": quick}).json()
+    assert plain["id"] != job["id"]
+    _wait(server, plain["id"], timeout=120)
+    r = server.get(f"/v1/jobs/{plain['id']}/animation")
+    assert r.status_code == 404 and r.headers["content-type"] == PROBLEM
+    assert 'it was not asked for (submit with "animate": true)' in r.json()["detail"]
+    again = server.post("/v1/jobs", json={"kind": "simulation", "spec": quick, "animate": True}).json()
+    assert again["id"] == job["id"] and again["deduplicated"] is True

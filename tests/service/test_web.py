@@ -213,6 +213,27 @@ def test_a_sweep_from_a_spec_file_shows_its_fit_table(server, browser, tmp_path)
     screenshot(browser, "sweep", 1280)
 
 
+def test_a_job_submitted_with_animate_shows_its_wake_animation(server, browser):
+    open_home(browser, str(server.base_url))
+    console_errors(browser)  # the log so far (an earlier test's refusals): from here on, none
+    for name, value in FAST.items():
+        set_field(browser, f"numerics.{name}", str(value))
+    by(browser, "#f-animate").click()
+    by(browser, "#simulation-form button[type=submit]").click()
+    wait_for(lambda: "/jobs/" in browser.current_url, what="the job page")
+    job_id = browser.current_url.rsplit("/", 1)[1]
+    width = wait_for(
+        lambda: browser.execute_script(
+            "const i = document.getElementById('animation'); return i && i.complete && i.naturalWidth;"
+        ),
+        timeout=120,
+        what="the animation to load",
+    )
+    assert width > 0
+    assert server.get(f"/v1/jobs/{job_id}/figures").json()["animation"] == f"/v1/jobs/{job_id}/animation"
+    assert not console_errors(browser)
+
+
 def test_cancel_from_the_job_page(server, browser):
     job = server.post("/v1/jobs", json={"kind": "simulation", "spec": {"numerics": ENDLESS}}).json()
     browser.get(f"{server.base_url}/jobs/{job['id']}")
