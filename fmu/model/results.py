@@ -129,7 +129,7 @@ class CaseResult(BaseModel):
             )
         fields.update(extras)
         if U is not None and power is not None:
-            fields.update(_power_fields(spec, U, thrust, power))
+            fields.update(power_fields(spec, U, thrust, power))
         if spec.motion.type == "towed" and U is not None and U > 0 and thrust is not None:
             q = 0.5 * spec.fluid.density * U * U * L
             fields["thrust_coefficient"] = thrust / q
@@ -147,9 +147,11 @@ class CaseResult(BaseModel):
         return self._simulation
 
 
-def _power_fields(spec: Spec, U: float, thrust: float | None, power: float) -> dict[str, Any]:
-    """power, power_coefficient and cost_of_transport (the last two None unless U > 0) and, for a
-    towed run with a thrust, froude_efficiency (None unless power > 0): CaseResult.build."""
+def power_fields(spec: Spec, U: float, thrust: float | None, power: float) -> dict[str, Any]:
+    """The power fields of a result from the mean power P (W/m), the mean speed U (m/s) and the mean
+    thrust (N/m): power, power_coefficient = P / (0.5 rho U^3 L) and cost_of_transport = P / (M U)
+    (the last two None unless U > 0) and, for a towed run with a thrust, froude_efficiency =
+    U thrust / P (None unless P > 0). CaseResult.build uses it; so may any face reporting them."""
     L, rho, M = spec.body.length, spec.fluid.density, spec.body.mass
     fields: dict[str, Any] = {"power": power}
     if U > 0:
