@@ -119,6 +119,21 @@ class Result(CaseResult):
         frame.attrs["spec"] = self.spec
         return frame
 
+    def animate(self, path: str | Path) -> Path:
+        """The wake in motion (as ``simulate --animate``), written to ``path`` (.gif or .mp4), which is
+        returned; needs the frames that ``simulate(..., frames_per_period=N)`` keeps."""
+        from flexswim.fmu.studies.animation import write_animation
+
+        sim = self._kept()
+        recorder = getattr(self, "_recorder", None)
+        if recorder is None:
+            raise ValueError("no wake frames were kept: run simulate(..., frames_per_period=4) to animate")
+        rec = sim.records()
+        write_animation(
+            recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
+        )
+        return Path(path)
+
     def plot(self, path: str | Path | None = None, fmt: str | None = None) -> Any:
         """The run's figure (speed transient beside the last body and wake, as ``simulate --plot``):
         written to ``path`` (png, svg or pdf by its extension, or ``fmt``), which is returned; without
@@ -129,7 +144,7 @@ class Result(CaseResult):
         return plot_run(self, path, fmt)
 
 
-def _result(case: CaseResult) -> Result:
+def _result(case: CaseResult) -> Result:  # the case's fields, its Simulation kept
     out = Result.model_validate(case.model_dump())
     out._simulation = case.simulation
     return out
@@ -140,6 +155,7 @@ def simulate(
     /,
     *,
     progress: Progress | bool | None = None,
+    frames_per_period: int | None = None,
     **options: Any,
 ) -> Result:
     """Run one simulation to its steady state, as ``flexswim simulate`` does.
@@ -149,15 +165,23 @@ def simulate(
     frequency, cp, alpha, panels, steps_per_period, method, towed_speed, gait, ...), overriding
     ``spec``. A run that does not reach steady state within ``max_periods`` is returned with
     ``converged`` False and the reason in ``failure`` (as the CLI reports it, with exit code 1).
+    ``frames_per_period``: keep that many wake frames per beat period, for :meth:`Result.animate`.
     """
     from flexswim.fmu.model.steady import run
 
     the_spec = make_spec(spec, **options)
+    recorder = None
+    if frames_per_period is not None:
+        from flexswim.fmu.studies.animation import WakeRecorder
+
+        recorder = WakeRecorder(frames_per_period)
     call, close = _progress(progress)
     try:
-        return _result(run(the_spec, progress=call, keep_simulation=True))
+        result = _result(run(the_spec, progress=call, keep_simulation=True, observe=recorder))
     finally:
         close()
+    result._recorder = recorder
+    return result
 
 
 class SweepResult:

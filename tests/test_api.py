@@ -99,6 +99,8 @@ def test_a_run_gives_its_time_series_and_figure(tmp_path):
     assert ts.t.iloc[-1] == pytest.approx(r.periods / r.spec["gait"]["frequency"])
     assert ts.attrs["units"]["thrust"] == "N/m"
     assert r.plot().startswith(PNG)
+    with pytest.raises(ValueError, match="frames_per_period=4"):
+        r.animate(tmp_path / "wake.gif")
     assert r.plot(tmp_path / "run.svg") == tmp_path / "run.svg"
     assert (tmp_path / "run.svg").read_text().lstrip().startswith("<?xml")
 
@@ -134,3 +136,13 @@ def test_the_docs_example_runs(tmp_path):
     assert (tmp_path / "run.png").read_bytes().startswith(PNG)
     assert json.loads((tmp_path / "sweep" / "results.json").read_text())["fit"]["p"]["n"] == 3
     assert (tmp_path / "Swimmer.fmu").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_a_run_with_frames_kept_is_animated(tmp_path):
+    from PIL import Image
+
+    r = flexswim.simulate(amplitude=0.2, frames_per_period=2, **COARSE)
+    assert r.animate(tmp_path / "wake.gif") == tmp_path / "wake.gif"
+    with Image.open(tmp_path / "wake.gif") as gif:
+        assert gif.n_frames == 2 * r.periods
