@@ -90,7 +90,8 @@ def _fast_start(result: CaseResult, rec: dict) -> dict | None:
 
 
 def draw_run(data: dict, path=None, fmt: str | None = None):
-    """Speed transient of the reference point (as the paper's Fig. 1b) beside a body/wake snapshot.
+    """Speed transient of the reference point (as the paper's Fig. 1b) and its lateral speed above a
+    body/wake snapshot to scale.
 
     ``path``: a file name (format by its extension, see :func:`figure_format`) or a binary file
     object to write to; None: return the bytes. ``fmt``: png, svg or pdf, overriding the extension
@@ -101,42 +102,53 @@ def draw_run(data: dict, path=None, fmt: str | None = None):
     if fmt not in FIGURE_FORMATS.values():
         raise ValueError(f"unknown figure format {fmt!r}; allowed: {', '.join(FIGURE_FORMATS.values())}")
     T = data["period"]
-    fig = Figure(figsize=(12, 4.2))
+    # Top: the forward and the lateral speed (each on its own scale: U's ripple is a small part of U);
+    # bottom, the full width: the body and its free wake at the last step, true to scale.
+    fig = Figure(figsize=(12, 6.4), layout="constrained")
     FigureCanvasAgg(fig)
-    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.4]})
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.25, 1])
+    ax1, axv = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
+    ax2 = fig.add_subplot(grid[1, :])
     t = np.asarray(data["t"]) / T
     fast = data.get("fast_start")
-    if fast:
-        ax1.axvspan(
-            0.0,
-            fast["end"] / T,
-            color="0.85",
-            zorder=0,
-            label=f"accelerated start (not physical): U0 = {fast['initial_speed']:.3g} m/s from\n"
-            "linear theory, axial mass lowered; steady state after it",
-        )
-    ax1.plot(t, data["U"], lw=1.0, label="U (forward)")
-    ax1.plot(t, data["V"], lw=0.8, label="V (lateral)")
-    ax1.set_xlabel("t / T")
-    ax1.set_ylabel("velocity of the reference point [m/s]")
+    for ax in (ax1, axv):
+        if fast:
+            ax.axvspan(0.0, fast["end"] / T, color="0.88", zorder=0)
+        ax.set_xlabel("t / T (beat periods)")
+        ax.grid(alpha=0.3)
+    ax1.plot(t, data["U"], lw=1.0, color="C0")
+    axv.plot(t, data["V"], lw=0.8, color="C1")
+    ax1.set_ylabel("U, forward [m/s]")
+    axv.set_ylabel("V, lateral [m/s]")
     st = data.get("St")
     title = f"St = {st:.4f}, " if st else ""
-    ax1.set_title(f"{title}{data['periods']} periods, converged: {data['converged']}")
-    ax1.legend(loc="best" if fast else "lower right", fontsize="small" if fast else None)
-    ax1.grid(alpha=0.3)
+    ax1.set_title(
+        f"Speed of the reference point: {title}{data['periods']} periods, converged: {data['converged']}"
+    )
+    axv.set_title("Lateral speed (recoil) of the reference point")
+    if fast:  # the shaded span, defined beneath the figure (a legend would cover the transient)
+        fig.get_layout_engine().set(rect=(0, 0.035, 1, 0.965))
+        fig.text(
+            0.01,
+            0.005,
+            f"Shaded: the accelerated start (not physical): U0 = {fast['initial_speed']:.3g} m/s from "
+            "linear theory and the axial mass lowered; the steady state after it is the result.",
+            fontsize="small",
+            color="0.3",
+        )
 
     x, y, g = (np.asarray(v, dtype=float) for v in data["wake"])
     lim = float(np.abs(g).max()) if g.size else 1.0
-    sc = ax2.scatter(x, y, c=g, s=4, cmap="coolwarm", vmin=-lim, vmax=lim)
+    sc = ax2.scatter(x, y, c=g, s=5, cmap="coolwarm", vmin=-lim, vmax=lim)
     ax2.plot(*data["body"], "k-", lw=2.5)
-    ax2.set_aspect("equal")
-    ax2.set_xlabel("x [m]")
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.set_xlabel("x [m] (swimming towards +x)")
     ax2.set_ylabel("y [m]")
     ax2.set_title(
-        f"body and free wake at t = {data['time'] / T:.1f} T ({data['free_vortices']} free vortices)"
+        f"Body and free wake at t = {data['time'] / T:.1f} T ({data['free_vortices']} free vortices, "
+        "coloured by circulation)"
     )
-    fig.colorbar(sc, ax=ax2, label="vortex circulation [m$^2$/s]", shrink=0.8)
-    fig.tight_layout()
+    fig.colorbar(sc, ax=ax2, label="circulation [m$^2$/s]", location="right", shrink=0.9, pad=0.01, aspect=12)
     if path is None:
         buf = io.BytesIO()
         fig.savefig(buf, dpi=120, format=fmt)
