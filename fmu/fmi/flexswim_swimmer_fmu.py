@@ -14,10 +14,12 @@ fixed parameters ``length``, ``mass``, ``density``, ``viscosity``, ``epsilon``, 
 ``phase`` [deg] and ``pivot``; a gait uses its own variables only (``swimmer_core``'s docstring:
 amplitude, wavelength and epsilon for the wave, heave, pitch, phase and pivot for the plate; the
 other gait's must keep their start values); outputs: instantaneous ``thrust``, ``lateral_force``,
-``drag`` [N/m], ``U``, ``V`` [m/s], ``x``, ``y`` [m] interpolated to the communication point; over
-the last beat period ``U_mean`` [m/s], ``thrust_mean`` [N/m] and from them St = f A / |U_mean|,
-Re = |U_mean| L / nu, Sw = 2 pi f A L / nu (A the tail's peak-to-peak excursion); ``residual`` and
-``steady`` (0/1).
+``drag`` [N/m], ``U``, ``V`` [m/s], ``x``, ``y`` [m], ``power`` [W/m] interpolated to the
+communication point; over the last beat period ``U_mean`` [m/s], ``thrust_mean`` [N/m],
+``power_mean`` [W/m] and from them St = f A / |U_mean|, Re = |U_mean| L / nu, Sw = 2 pi f A L / nu
+(A the tail's peak-to-peak excursion), ``power_coefficient``, ``cost_of_transport`` [J/(kg.m)] and
+``froude_efficiency`` (towed; 0 in free mode and wherever the model's ``power_fields`` leaves one
+undefined: ``swimmer_core``'s docstring); ``residual`` and ``steady`` (0/1).
 
 Errors: an invalid parameter, an invalid input, a numerical failure or a fixed parameter set after
 initialisation fails the call with fmi2Error and the reason in the log (status error, whatever the

@@ -21,6 +21,17 @@ at initialisation (fmiError, "invalid parameter") and, for an input, at the next
 (fmiError, "input rejected"), the reason naming the variable and the gait's own variables. The
 outputs are the same for both gaits; St and Sw use the tail's peak-to-peak excursion A (the
 wave's amplitude, the plate's trailing-edge excursion), as the model's results do.
+
+Power. ``power`` [W/m] is the model's ``power`` record (the deformation power the body spends,
+docs/MODEL.md "Power and efficiency") interpolated at the communication point like the other
+instantaneous outputs; ``power_mean`` is its mean over the last beat period, computed as
+``thrust_mean`` is. From ``U_mean``, ``thrust_mean`` and ``power_mean``, the model's one definition
+(``results.power_fields``) gives ``power_coefficient`` = P / (0.5 rho U^3 L) [1],
+``cost_of_transport`` = P / (M U) [J/(kg.m)] and, towed, ``froude_efficiency`` = U T / P [1]. Where
+power_fields leaves a field undefined the output is 0, as St is 0 while U_mean = 0: the power
+coefficient and the cost of transport unless U_mean > 0, the Froude efficiency unless
+power_mean > 0, and the Froude efficiency always in free mode (a free swimmer's mean thrust
+balances its drag). All are 0 before the first step.
 """
 
 from __future__ import annotations
@@ -119,6 +130,7 @@ _simulation = importlib.import_module(f"{MODEL_PACKAGE}.simulation")
 _judge = importlib.import_module(f"{MODEL_PACKAGE}.judge")
 _snapshot = importlib.import_module(f"{MODEL_PACKAGE}.snapshot")
 _gaits = importlib.import_module(f"{MODEL_PACKAGE}.gaits")
+_results = importlib.import_module(f"{MODEL_PACKAGE}.results")
 Body, Drag, Fluid, Numerics = _schema.Body, _schema.Drag, _schema.Fluid, _schema.Numerics
 Spec, TowedMotion, WaveGait = _schema.Spec, _schema.TowedMotion, _schema.WaveGait
 HeavePitchGait = _schema.HeavePitchGait
@@ -127,6 +139,7 @@ format_validation_error = _schema.format_validation_error
 Simulation, SimulationFailed = _simulation.Simulation, _simulation.SimulationFailed
 SteadyJudge, MIN_PERIODS = _judge.SteadyJudge, _judge.MIN_PERIODS
 StateError = _snapshot.StateError
+power_fields = _results.power_fields
 
 # FMU variable -> (spec section, schema model, schema field). The FMU's names, units, start values,
 # bounds and descriptions are read from these fields. A variable of the gait section belongs to the
@@ -214,11 +227,30 @@ INSTANTANEOUS = {
     "V": ("m/s", "instantaneous lateral velocity of the centre of mass"),
     "x": ("m", "position of the centre of mass along x"),
     "y": ("m", "position of the centre of mass along y"),
+    "power": (
+        "W/m",
+        "instantaneous power the body spends on its deformation (the model's power record); 0 before "
+        "the first step",
+    ),
 }
 OUTPUTS = {
     **INSTANTANEOUS,
     "U_mean": ("m/s", "forward speed averaged over the last beat period (x(t) - x(t - 1/f)) f"),
     "thrust_mean": ("N/m", "thrust averaged over the last beat period"),
+    "power_mean": ("W/m", "power averaged over the last beat period"),
+    "power_coefficient": (
+        "1",
+        "power coefficient power_mean / (0.5 rho U_mean^3 L) (0 unless U_mean > 0, where it is undefined)",
+    ),
+    "cost_of_transport": (
+        "J/(kg.m)",
+        "cost of transport power_mean / (M U_mean), M the mass per span (0 unless U_mean > 0)",
+    ),
+    "froude_efficiency": (
+        "1",
+        "towed: Froude efficiency U_mean thrust_mean / power_mean (0 unless power_mean > 0); 0 in "
+        "free mode, where the mean thrust balances the drag",
+    ),
     "St": (
         "1",
         "Strouhal number f A / |U_mean| (0 while U_mean = 0, where it is undefined); A is the tail's "
@@ -247,9 +279,13 @@ BASE_UNITS = {
     "kg/m3": {"kg": 1, "m": -3},
     "m2/s": {"m": 2, "s": -1},
     "deg": {"rad": 1, "factor": math.pi / 180.0},
+    "W/m": {"kg": 1, "m": 1, "s": -3},
+    "J/(kg.m)": {"m": 1, "s": -2},
     "1": {},
 }
 
+# The outputs from power_mean through the model's power_fields (0 where it leaves one undefined).
+POWER_FIELDS = ("power_coefficient", "cost_of_transport", "froude_efficiency")
 FREQUENCY_RAMP_PERIODS = 1.0  # a new frequency input is reached over this many (new) beat periods
 # A saved state's values besides the variables and the Simulation: name -> kind.
 SLAVE_STATE = {"start_time": "real", "t_comm": "real", "targets": "inputs", "initialized": "boolean"}
@@ -584,12 +620,14 @@ class SwimmerLogic:
         sim = self.sim
         if sim.status == "ready":  # before the first step: the initial state, no flow solution yet
             self.thrust = self.lateral_force = self.drag = self.thrust_mean = 0.0
+            self.power = self.power_mean = 0.0
             self.U, self.V = (float(v) for v in sim.velocity)
             self.x, self.y = (float(v) for v in sim.position)
             self.U_mean, self.residual, self.steady = self.U, 1.0, 0.0
             self._update_numbers(
                 self._excursion(sim.amplitude_at(sim.t)[0]), sim.inputs.frequency, self.U_mean
             )
+            self._update_power()
             return
         rec = sim.records()
         t, tc = rec["t"], self.t_comm
@@ -601,8 +639,18 @@ class SwimmerLogic:
         if tc > 0.0:
             self.U_mean = (self.x - interpolate(t, rec["x"], a)) / (tc - a)
             self.thrust_mean = window_mean(t, rec["thrust"], a, tc)
+            self.power_mean = window_mean(t, rec["power"], a, tc)
         self._judge(rec, tc, T)
         self._update_numbers(self._excursion(sim.amplitude_at(tc)[0]), f, self.U_mean)
+        self._update_power()
+
+    def _update_power(self) -> None:
+        """power_coefficient, cost_of_transport and froude_efficiency from U_mean, thrust_mean and
+        power_mean by the model's one definition (results.power_fields); 0 where it gives none."""
+        fields = power_fields(self.sim.spec, self.U_mean, self.thrust_mean, self.power_mean)
+        for name in POWER_FIELDS:
+            value = fields.get(name)
+            setattr(self, name, 0.0 if value is None else float(value))
 
     def _judge(self, rec: dict[str, np.ndarray], tc: float, T: float) -> None:
         """``residual`` and ``steady`` from the steady-state runner's judge, fed with the period means

@@ -40,8 +40,9 @@ from fmpy.fmi2 import (  # noqa: E402
 
 SMALL = {"panels": 10, "steps_per_period": 20}
 OUTPUTS = ["thrust", "lateral_force", "drag", "U", "V", "x", "y", "U_mean", "thrust_mean", "St", "Re", "Sw"]
-OUTPUTS += ["residual", "steady"]
-RECORDED = ["thrust", "lateral_force", "drag", "U", "V", "x", "y"]
+OUTPUTS += ["residual", "steady", "power", "power_mean", "power_coefficient", "cost_of_transport"]
+OUTPUTS += ["froude_efficiency"]
+RECORDED = ["thrust", "lateral_force", "drag", "U", "V", "x", "y", "power"]
 
 
 @pytest.fixture(scope="session")
@@ -222,7 +223,13 @@ def test_model_description_validates_and_comes_from_the_schema(any_fmu):
     assert var["mass"].unit == "kg/m" and float(var["mass"].start) == Body().mass
     assert var["thrust"].unit == "N/m" and var["U"].unit == "m/s"
     assert var["St"].unit == ("1" if version == 2 else None)  # pythonfmu3 leaves a unit of 1 out
+    assert var["power"].unit == var["power_mean"].unit == "W/m"
+    assert var["cost_of_transport"].unit == "J/(kg.m)"
+    assert var["froude_efficiency"].unit == var["power_coefficient"].unit == var["St"].unit
     root = ET.fromstring(zipfile.ZipFile(any_fmu).read("modelDescription.xml"))
+    base = {u.get("name"): u.find("BaseUnit").attrib for u in root.iter("Unit")}
+    assert base["W/m"] == {"kg": "1", "m": "1", "s": "-3"}  # W/m = kg m s^-3
+    assert base["J/(kg.m)"] == {"m": "1", "s": "-2"}  # J/(kg m) = m s^-2
     tags = [child.tag for child in root]
     if version == 2:  # FMI 2.0's order: CoSimulation, UnitDefinitions, ...; FMI 3.0's is pythonfmu3's
         assert tags.index("UnitDefinitions") == tags.index("CoSimulation") + 1
