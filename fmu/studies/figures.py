@@ -25,6 +25,7 @@ from .fits import SMALL_AMPLITUDE, remainder_g, st_pressure_prediction  # noqa: 
 from .presets import study_of  # noqa: E402
 
 DPI = 120
+MAP_POINTS = 12  # st_map interpolates (filled contours) only between at least this many cases
 FIGSIZE = (7.0, 5.0)
 MARKERS = "os^Dv<>p"
 VORTEX, PRESSURE, FRICTION = "vortex-drag", "pressure-drag", "skin-friction"
@@ -47,25 +48,24 @@ def _drag(case: dict) -> tuple[float, float]:
     return _num(drag.get("cp", 0.0)), _num(drag.get("alpha", 0.0))
 
 
-def _table(cases: list[dict], study: str) -> dict[str, np.ndarray]:
-    """Columns St, Re, Sw, A_star, U, cp, alpha of the usable cases of one study."""
+def _table(cases: list[dict], study: str) -> dict:
+    """Columns St, Re, Sw, A_star, U, cp, alpha of the usable cases of one study, and ``note``: how
+    many of its cases are left out (not converged, or without a Strouhal number), said on its figures."""
+    mine = [c for c in cases if study_of(c) == study]
     rows = [
-        c
-        for c in cases
-        if c.get("converged")
-        and c.get("St") is not None
-        and math.isfinite(_num(c["St"]))
-        and study_of(c) == study
+        c for c in mine if c.get("converged") and c.get("St") is not None and math.isfinite(_num(c["St"]))
     ]
+    left = len(mine) - len(rows)
+    note = f"{left} of the study's {len(mine)} cases not shown: not converged or without St" if left else ""
     cols = {
         key: np.array([_num(c.get(key)) for c in rows], float) for key in ("St", "Re", "Sw", "A_star", "U")
     }
     drag = np.array([_drag(c) for c in rows], float).reshape(-1, 2)
     cols["cp"], cols["alpha"] = drag[:, 0], drag[:, 1]
-    return cols
+    return cols | {"note": note}
 
 
-def study_tables(cases: list[dict]) -> dict[str, dict[str, np.ndarray]]:
+def study_tables(cases: list[dict]) -> dict[str, dict]:
     """The columns each study's figures draw, by study (:func:`presets.study_of` decides, as for the
     fits; a mixed case, with both C_P > 0 and alpha > 0, is in none)."""
     return {s: _table(cases, s) for s in (VORTEX, PRESSURE, FRICTION)}
@@ -116,10 +116,21 @@ def _axes(title: str, xlabel: str, ylabel: str):
     return fig, ax
 
 
+def _decade_label(v: float, _pos=None) -> str:
+    k = round(math.log10(v)) if v > 0 else 0
+    return f"$10^{{{k}}}$" if v > 0 and math.isclose(v, 10.0**k, rel_tol=1e-9) else ""
+
+
 def _plain_log_labels(ax) -> None:
-    """Log axes labelled 0.01, 0.1, 1, 1000 (not 10^k); minor labels 2 and 5 when under 2 decades."""
+    """Log axes labelled in one style per axis: 0.01, 0.1, 1, 1000 while every decade shown lies in
+    [1e-3, 1e5) (minor labels 2 and 5 when under 2 decades), else 10^k for all of them (not 1000
+    beside 1e+06)."""
     for axis, (lo, hi) in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
         if axis.get_scale() != "log":
+            continue
+        if lo > 0 and (lo < 1e-3 or hi >= 1e5):
+            axis.set_major_formatter(FuncFormatter(_decade_label))
+            axis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
             continue
         axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
         few = lo > 0 and hi / lo < 100
@@ -131,13 +142,16 @@ def _plain_log_labels(ax) -> None:
         axis.set_minor_formatter(FuncFormatter(minor))
 
 
-def _save(fig, out_dir: Path, name: str, legend: bool = True) -> Path:
-    """Legend (when the axes have labelled artists), tight layout, PNG at DPI; closes the figure."""
+def _save(fig, out_dir: Path, name: str, legend: bool = True, note: str = "") -> Path:
+    """Legend (when the axes have labelled artists), tight layout, PNG at DPI; closes the figure.
+    ``note``: a line beneath the axes (the cases left out of the figure)."""
     ax = fig.axes[0]
     _plain_log_labels(ax)
     if legend and ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small", loc="best")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.045, 1, 1) if note else None)
+    if note:
+        fig.text(0.01, 0.012, note, fontsize="small", color="0.3")
     path = out_dir / name
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -160,7 +174,7 @@ def _st_vs_sw(d: dict, out_dir: Path) -> Path | None:
         ax.plot(sw[order], st[order], "o-", ms=5, lw=0.8, label=f"A* = {a:g}")
     ax.set_xscale("log")
     ax.set_ylim(bottom=0.0)
-    return _save(fig, out_dir, "st_vs_sw.png")
+    return _save(fig, out_dir, "st_vs_sw.png", note=d["note"])
 
 
 def _st_vs_astar(d: dict, fit: dict, out_dir: Path) -> Path | None:
@@ -169,14 +183,18 @@ def _st_vs_astar(d: dict, fit: dict, out_dir: Path) -> Path | None:
     if not m.any():
         return None
     fig, ax = _axes("Vortex-induced drag: St against A*", "A* = A / L", "St = f A / U")
-    ax.plot(d["A_star"][m], d["St"][m], "o", ms=6, label="simulations")
+    a, st = d["A_star"][m], d["St"][m]
+    used = a < SMALL_AMPLITUDE
+    ax.plot(a[used], st[used], "o", ms=6, color="C0", label=f"simulations (fitted: A* < {SMALL_AMPLITUDE:g})")
+    if (~used).any():
+        ax.plot(a[~used], st[~used], "o", ms=6, mfc="none", mec="C0", label="simulations (not in the fit)")
     p = _value(fit, "p")
     if p is not None:
         a = np.linspace(0.0, SMALL_AMPLITUDE, 50)
         ax.plot(a, p * a, "k--", lw=1.2, label=f"St = p A*, {_pm(fit, 'p', 'p')}")
     ax.set_xlim(left=0.0)
     ax.set_ylim(bottom=0.0)
-    return _save(fig, out_dir, "st_vs_astar.png")
+    return _save(fig, out_dir, "st_vs_astar.png", note=d["note"])
 
 
 def _st_vs_astar_cp(d: dict, fit: dict, out_dir: Path) -> Path | None:
@@ -198,12 +216,13 @@ def _st_vs_astar_cp(d: dict, fit: dict, out_dir: Path) -> Path | None:
         ax.plot([], [], "k-", lw=0.8, label="small-amplitude prediction")
     ax.set_xlim(left=0.0)
     ax.set_ylim(bottom=0.0)
-    return _save(fig, out_dir, "st_vs_astar_cp.png")
+    return _save(fig, out_dir, "st_vs_astar_cp.png", note=d["note"])
 
 
 def _st_map(d: dict, out_dir: Path) -> Path | None:
-    """Pressure drag: St as a colour map over (A*, C_P), log C_P axis; filled contours when there are
-    at least 6 distinct points (triangulated in (A*, log C_P)), the cases as dots."""
+    """Pressure drag: St as a colour map over (A*, C_P), log C_P axis; filled contours when the cases
+    make a grid (at least MAP_POINTS distinct points, 3 distinct values of each), triangulated in
+    (A*, log C_P), the cases as dots; else the cases alone, each labelled with its St."""
     m = _finite(d["St"], d["A_star"], d["cp"]) & (d["cp"] > 0)
     if not m.any():
         return None
@@ -215,7 +234,8 @@ def _st_map(d: dict, out_dir: Path) -> Path | None:
     )
     mappable = None
     pos, inverse = np.unique(np.column_stack((np.round(a, 8), np.round(cp, 10))), axis=0, return_inverse=True)
-    if len(pos) >= 6 and np.ptp(st) > 0:
+    grid = len(np.unique(pos[:, 0])) >= 3 and len(np.unique(pos[:, 1])) >= 3
+    if len(pos) >= MAP_POINTS and grid and np.ptp(st) > 0:
         # one value per distinct position (the mean of repeats), triangulated in (A*, log C_P)
         st_pos = np.bincount(inverse.ravel(), weights=st) / np.bincount(inverse.ravel())
         try:
@@ -224,8 +244,10 @@ def _st_map(d: dict, out_dir: Path) -> Path | None:
             mappable = ax.tricontourf(tri, st_pos, levels=12, cmap="viridis")
         except (ValueError, RuntimeError):  # degenerate (e.g. collinear) points: dots only
             mappable = None
-    if mappable is None:
-        mappable = ax.scatter(a, cp, c=st, cmap="viridis", s=45, edgecolors="k", linewidths=0.5)
+    if mappable is None:  # too few points to draw contours between: the cases, each with its St
+        mappable = ax.scatter(a, cp, c=st, cmap="viridis", s=60, edgecolors="k", linewidths=0.5)
+        for x, y, v in zip(a, cp, st, strict=True):
+            ax.annotate(f"{v:.3g}", (x, y), textcoords="offset points", xytext=(6, 4), fontsize="x-small")
     else:
         ax.plot(a, cp, "o", ms=5, mfc="white", mec="k", mew=0.8)
     ax.set_yscale("log")
@@ -235,7 +257,7 @@ def _st_map(d: dict, out_dir: Path) -> Path | None:
     ax.set_xlim(a.min() - pad_x, a.max() + pad_x)
     ax.set_ylim(cp.min() / pad_y, cp.max() * pad_y)
     fig.colorbar(mappable, ax=ax, label="St = f A / U")
-    return _save(fig, out_dir, "st_map.png", legend=False)  # the colour bar is the legend
+    return _save(fig, out_dir, "st_map.png", legend=False, note=d["note"])  # the colour bar is the legend
 
 
 def _linearised(d: dict, fit: dict, out_dir: Path) -> Path | None:
@@ -268,7 +290,7 @@ def _linearised(d: dict, fit: dict, out_dir: Path) -> Path | None:
             label=f"-k2 + k0 X ({_pm(fit, 'k0', 'k0')}, {_pm(fit, 'k2', 'k2')})",
         )
     ax.set_xlim(left=0.0)
-    return _save(fig, out_dir, "linearised.png")
+    return _save(fig, out_dir, "linearised.png", note=d["note"])
 
 
 def _g_over_st2(d: dict, fit: dict, out_dir: Path) -> Path | None:
@@ -282,7 +304,11 @@ def _g_over_st2(d: dict, fit: dict, out_dir: Path) -> Path | None:
         return None
     a, st, cp = d["A_star"][m], d["St"][m], d["cp"][m]
     ratio = remainder_g(a, st, cp, np.zeros_like(a), np.ones_like(a), k) / st**2
-    fig, ax = _axes("Pressure drag: remainder of the quadratic law", "A* = A / L", "g / St²")
+    fig, ax = _axes(
+        "Pressure drag: remainder of the quadratic law\ng = St² − k2 A*² − k1 St A* − k0 $C_P$",
+        "A* = A / L",
+        "g / St²",
+    )
     ax.axhline(0.0, color="k", lw=0.8)
     for c, g in _groups(np.round(cp, 6)):
         order = np.argsort(a[g])
@@ -291,7 +317,7 @@ def _g_over_st2(d: dict, fit: dict, out_dir: Path) -> Path | None:
     finite = ratio[np.isfinite(ratio)]
     if finite.size:  # at least +-0.05: round-off around an exact law is not drawn as a signal
         ax.set_ylim(min(1.15 * float(finite.min()), -0.05), max(1.15 * float(finite.max()), 0.05))
-    return _save(fig, out_dir, "g_over_st2.png")
+    return _save(fig, out_dir, "g_over_st2.png", note=d["note"])
 
 
 def _exponent_label(fit: dict, alpha: float, a_star: float) -> str:
@@ -334,7 +360,7 @@ def _re_vs_sw(d: dict, fit: dict, out_dir: Path) -> Path | None:
     ax.plot(xs, y0 * (xs / x0), "k:", lw=1.2, label="Re ∝ Sw (vortex-induced drag)")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    return _save(fig, out_dir, "re_vs_sw.png")
+    return _save(fig, out_dir, "re_vs_sw.png", note=d["note"])
 
 
 def _collapse(d: dict, fit: dict, out_dir: Path) -> Path | None:
@@ -364,7 +390,7 @@ def _collapse(d: dict, fit: dict, out_dir: Path) -> Path | None:
         )
     ax.set_xscale("log")
     ax.set_yscale("log")
-    return _save(fig, out_dir, "collapse.png")
+    return _save(fig, out_dir, "collapse.png", note=d["note"])
 
 
 def sweep_figures(cases: list[dict], fit: dict, out_dir: str | Path) -> list[Path]:

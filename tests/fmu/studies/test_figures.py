@@ -156,3 +156,43 @@ def test_a_mixed_case_is_in_the_same_study_in_the_table_the_fits_and_the_figures
 
     labels = list(fit_columns(cases)["study"])
     assert labels == table and sum(label in STUDIES for label in labels) == len(cases) - 1
+
+
+def _drawn(monkeypatch):
+    """The figures sweep_figures saves, as {name: (figure, note)} (matplotlib objects to inspect)."""
+    from flexswim.fmu.studies import figures
+
+    seen = {}
+    save = figures._save
+
+    def keep(fig, out_dir, name, legend=True, note=""):
+        path = save(fig, out_dir, name, legend, note)  # saved: the tick labels as drawn
+        seen[name] = (fig, note, [t.get_text() for t in fig.axes[0].get_xticklabels() if t.get_text()])
+        return path
+
+    monkeypatch.setattr(figures, "_save", keep)
+    return seen
+
+
+def test_the_figures_mark_what_they_leave_out_and_interpolate_only_a_grid(monkeypatch, tmp_path):
+    from matplotlib.tri import TriContourSet
+
+    seen = _drawn(monkeypatch)
+    vortex = [case("vortex-drag", a, P * a, 10 ** (2 + 10 * a)) for a in (0.02, 0.05, 0.08, 0.2, 0.3)]
+    vortex.append(case("vortex-drag", 0.25, 0.3, 1e7, converged=False))
+    six = [case("pressure-drag", a, 0.3, 1e5, cp=c) for a in (0.05, 0.1) for c in (0.001, 0.01, 0.1)]
+    sweep_figures(vortex + six, {"p": {"value": P, "stderr": 0.01, "n": 3}}, tmp_path)
+    # The unconverged case is counted beneath the vortex-drag figures; the cases outside the fit of p
+    # (A* >= 0.1) are drawn hollow, and named so.
+    fig, note, _ = seen["st_vs_astar.png"]
+    assert note == "1 of the study's 6 cases not shown: not converged or without St"
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert "simulations (not in the fit)" in labels and "simulations (fitted: A* < 0.1)" in labels
+    # Six cases on two amplitudes: dots labelled with their St, no contours drawn between them.
+    fig, note, _ = seen["st_map.png"]
+    ax = fig.axes[0]
+    assert note == "" and not any(isinstance(c, TriContourSet) for c in ax.collections)
+    assert sorted(t.get_text() for t in ax.texts) == ["0.3"] * 6
+    # Sw over six decades: every tick in one style, 10^k.
+    _, _, ticks = seen["st_vs_sw.png"]
+    assert ticks and all(t.startswith("$10^{") for t in ticks), ticks
