@@ -211,9 +211,15 @@ def _st_vs_astar_cp(d: dict, fit: dict, out_dir: Path) -> Path | None:
         order = np.argsort(av)
         (line,) = ax.plot(av[order], st[order], "o", ms=6, label=f"$C_P$ = {cp:g}")
         if None not in (p, k0, k2):
-            ax.plot(a, st_pressure_prediction(a, cp, p, k0, k2), "-", lw=0.8, color=line.get_color())
+            inside = a <= SMALL_AMPLITUDE
+            pred = st_pressure_prediction(a, cp, p, k0, k2)
+            ax.plot(a[inside], pred[inside], "-", lw=0.8, color=line.get_color())
+            ax.plot(a[~inside], pred[~inside], ":", lw=0.9, color=line.get_color())
     if None not in (p, k0, k2):
-        ax.plot([], [], "k-", lw=0.8, label="small-amplitude prediction")
+        ax.plot(
+            [], [], "k-", lw=0.8, label=f"small-amplitude prediction (fitted on A* < {SMALL_AMPLITUDE:g})"
+        )
+        ax.plot([], [], "k:", lw=0.9, label="the same, extrapolated")
     ax.set_xlim(left=0.0)
     ax.set_ylim(bottom=0.0)
     return _save(fig, out_dir, "st_vs_astar_cp.png", note=d["note"])
@@ -342,7 +348,11 @@ def _re_vs_sw(d: dict, fit: dict, out_dir: Path) -> Path | None:
     if not m.any():
         return None
     re, sw, a, alpha = re[m], sw[m], a[m], alpha[m]
-    fig, ax = _axes("Skin friction: Re against Sw", "Sw = 2π f A L / ν", "Re = U L / ν")
+    fig, ax = _axes(
+        "Skin friction: Re against Sw (b: the fitted exponent of Re ∝ Sw$^b$)",
+        "Sw = 2π f A L / ν",
+        "Re = U L / ν",
+    )
     keys = [(round(float(al), 6), round(float(x), 4)) for al, x in zip(alpha, a, strict=True)]
     for i, key in enumerate(sorted(set(keys))):
         g = np.array([k == key for k in keys])
