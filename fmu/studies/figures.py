@@ -370,7 +370,10 @@ def _re_vs_sw(d: dict, fit: dict, out_dir: Path) -> Path | None:
     ax.plot(xs, y0 * (xs / x0), "k:", lw=1.2, label="Re ∝ Sw (vortex-induced drag)")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    return _save(fig, out_dir, "re_vs_sw.png", note=d["note"])
+    # Beside the axes: a legend of a dozen series inside them would hide points.
+    fig.set_size_inches(FIGSIZE[0] + 3.2, FIGSIZE[1])
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    return _save(fig, out_dir, "re_vs_sw.png", legend=False, note=d["note"])
 
 
 def _collapse(d: dict, fit: dict, out_dir: Path) -> Path | None:
