@@ -140,9 +140,15 @@ def _simulate_outputs(args: argparse.Namespace, spec) -> tuple[str | None, str |
             raise UsageError(f"--animate {exc}") from exc
         if spec.numerics.method == "linear":
             raise UsageError("--animate needs the panel method: linear theory (--method linear) has no wake")
+        check_output_file(args.animate, "--animate")
+    if args.frames_per_period is not None:
         if not 1 <= args.frames_per_period <= 100:
             raise UsageError(f"--frames-per-period {args.frames_per_period}: allowed 1 to 100")
-        check_output_file(args.animate, "--animate")
+        if args.animate is None and formats[1] != "hdf5":
+            raise UsageError(
+                "--frames-per-period keeps wake frames for --animate or an HDF5 --timeseries: "
+                "give one of them"
+            )
     check_distinct({"--plot": args.plot, "--timeseries": args.timeseries, "--animate": args.animate})
     return formats[0], formats[1]
 
@@ -194,10 +200,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         bar = ProgressBar()
         keep = plot_fmt is not None or series_fmt is not None or args.animate is not None
         recorder = None
-        if args.animate is not None:
-            from flexswim.fmu.studies.animation import WakeRecorder
+        if args.animate is not None or args.frames_per_period is not None:
+            from flexswim.fmu.studies.animation import DEFAULT_FRAMES_PER_PERIOD, WakeRecorder
 
-            recorder = WakeRecorder(args.frames_per_period)
+            recorder = WakeRecorder(args.frames_per_period or DEFAULT_FRAMES_PER_PERIOD)
         result = run(
             spec,
             progress=bar,
@@ -239,7 +245,12 @@ def _write_output(option: str, path, result: CaseResult, spec, plot_fmt) -> None
 
     series = timeseries.series_from_simulation(sim)
     timeseries.write_timeseries(path, series, spec, timeseries.wake_snapshot(sim))
-    print(f"flexswim: wrote {path} ({len(series['t'])} rows)", file=sys.stderr)
+    history = ""
+    if result._recorder is not None and timeseries.format_of(path) == "hdf5":
+        from flexswim.fmu.studies.animation import write_wake_history
+
+        history = f", a wake history of {write_wake_history(path, result._recorder)} frames"
+    print(f"flexswim: wrote {path} ({len(series['t'])} rows{history})", file=sys.stderr)
 
 
 def _write_simulation(args: argparse.Namespace, spec, result: CaseResult, bar: ProgressBar, plot_fmt) -> int:

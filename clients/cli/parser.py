@@ -129,9 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--frames-per-period",
         type=int,
-        default=4,
+        default=None,
         metavar="N",
-        help="frames of --animate per beat period, 1 to 100 (default 4; a 12-frames-per-second file)",
+        help="wake frames kept per beat period, 1 to 100: for --animate (default 4; a 12-frames-per-second "
+        "file) and, given with an HDF5 --timeseries, written there as its wake history (group "
+        "wake_history: every frame's vortices and body stations)",
     )
     s.add_argument(
         "--cold-start",

@@ -8,6 +8,9 @@ draws them. Each frame shows the same colour scale (the largest |circulation| of
 window of fixed size (WINDOW body lengths behind the head, HEAD_ROOM ahead, +-HALF_HEIGHT across)
 centred on the head's lateral mean, so that the wake's growth and drift are what moves.
 
+The same frames can go into an HDF5 time-series file as its wake history (:func:`write_wake_history`,
+read back by :func:`read_wake_history`): `simulate --timeseries run.h5 --frames-per-period N`.
+
 Encoders: GIF with matplotlib's Pillow writer (Pillow is matplotlib's own dependency); MP4 (H.264)
 with the ffmpeg binary that imageio-ffmpeg ships inside its wheel (no system ffmpeg needed). The
 format is the file's extension: .gif or .mp4.
@@ -53,7 +56,8 @@ class Frame:
 @dataclass
 class WakeRecorder:
     """Called after every solver step (``observe``); keeps a :class:`Frame` every
-    ``steps_per_period // frames_per_period`` steps (at least one step apart)."""
+    ``steps_per_period // frames_per_period`` steps (at least one step apart): exactly
+    ``frames_per_period`` frames a period when it divides steps_per_period, else a few more."""
 
     frames_per_period: int = DEFAULT_FRAMES_PER_PERIOD
     frames: list[Frame] = field(default_factory=list)
@@ -138,3 +142,54 @@ def write_animation(
         writer = animation.FFMpegWriter(fps=FPS, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     anim.save(str(path), writer=writer)
     return len(frames)
+
+
+# -- the wake history in an HDF5 time-series file --------------------------------------------------
+HISTORY_GROUP = "wake_history"
+
+
+def write_wake_history(path: str | Path, recorder: WakeRecorder) -> int:
+    """Append the recorder's frames to the HDF5 time-series file ``path`` (written by
+    flexswim.fmu.studies.timeseries) as the group ``wake_history``: ``t`` [s] (one per frame),
+    ``offsets`` (frame k's vortices are rows offsets[k]:offsets[k+1]), ``x``, ``y`` [m] and ``gamma``
+    [m^2/s] (every frame's vortices, concatenated, oldest first), ``body_x``, ``body_y`` [m] (frames x
+    stations); the number of frames written."""
+    import h5py
+
+    frames = recorder.frames
+    counts = np.array([f.x.size for f in frames], dtype=np.int64)
+    offsets = np.concatenate(([0], np.cumsum(counts)))
+    with h5py.File(path, "a") as h5:
+        if HISTORY_GROUP in h5:
+            del h5[HISTORY_GROUP]
+        g = h5.create_group(HISTORY_GROUP)
+        g.attrs["frames_per_period"] = recorder.frames_per_period
+        columns = {
+            "t": (np.array([f.t for f in frames], dtype=float), "s"),
+            "offsets": (offsets, "1"),
+            "x": (np.concatenate([f.x for f in frames]) if frames else np.zeros(0), "m"),
+            "y": (np.concatenate([f.y for f in frames]) if frames else np.zeros(0), "m"),
+            "gamma": (np.concatenate([f.gamma for f in frames]) if frames else np.zeros(0), "m^2/s"),
+            "body_x": (np.array([f.body_x for f in frames], dtype=float), "m"),
+            "body_y": (np.array([f.body_y for f in frames], dtype=float), "m"),
+        }
+        for name, (data, unit) in columns.items():
+            g.create_dataset(name, data=data)
+            g[name].attrs["unit"] = unit
+    return len(frames)
+
+
+def read_wake_history(path: str | Path) -> list[Frame]:
+    """The frames :func:`write_wake_history` wrote into ``path``; ValueError if it holds none."""
+    import h5py
+
+    with h5py.File(path, "r") as h5:
+        if HISTORY_GROUP not in h5:
+            raise ValueError(f"{path}: no wake history (write it with --frames-per-period N)")
+        g = h5[HISTORY_GROUP]
+        t, offsets = g["t"][()], g["offsets"][()]
+        x, y, gamma, bx, by = (g[k][()] for k in ("x", "y", "gamma", "body_x", "body_y"))
+    return [
+        Frame(float(t[k]), x[a:b], y[a:b], gamma[a:b], bx[k], by[k])
+        for k, (a, b) in enumerate(zip(offsets[:-1], offsets[1:], strict=True))
+    ]

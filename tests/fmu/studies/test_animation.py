@@ -85,3 +85,31 @@ def test_bad_animation_requests_are_refused_before_the_run(tmp_path, capsys):
     assert "needs the panel method" in capsys.readouterr().err
     assert main(["simulate", *QUICK, "--animate", str(tmp_path / "w.gif"), "--frames-per-period", "0"]) == 2
     assert "--frames-per-period 0: allowed 1 to 100" in capsys.readouterr().err
+
+
+def test_an_hdf5_time_series_keeps_the_wake_history_asked_for(tmp_path, capsys):
+    from flexswim.fmu.studies.animation import read_wake_history
+    from flexswim.fmu.studies.timeseries import read_timeseries
+
+    path = tmp_path / "run.h5"
+    args = ["simulate", *QUICK, "--json", "--timeseries", str(path), "--frames-per-period", "3"]
+    assert main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    frames = read_wake_history(path)
+    steps = 16 // 3  # a frame every 5th of the 16 steps of a period: 3.2 a period, at least 3
+    assert len(frames) == doc["periods"] * 16 // steps
+    series = read_timeseries(path)[0]
+    assert [f.t for f in frames[:3]] == pytest.approx([series["t"][steps * k] for k in (1, 2, 3)])
+    # The wake grows: each frame holds at least the vortices of the one before (none are lost).
+    counts = [f.x.size for f in frames]
+    assert counts == sorted(counts) and counts[-1] > counts[0] > 0
+    assert all(f.body_x.size == frames[0].body_x.size for f in frames)
+    # Without the option the file has none; and the option alone (no animation, a CSV) is refused.
+    assert main(["simulate", *QUICK, "--json", "--timeseries", str(tmp_path / "plain.h5")]) == 0
+    with pytest.raises(ValueError, match="no wake history"):
+        read_wake_history(tmp_path / "plain.h5")
+    capsys.readouterr()
+    assert (
+        main(["simulate", *QUICK, "--timeseries", str(tmp_path / "a.csv"), "--frames-per-period", "2"]) == 2
+    )
+    assert "--frames-per-period keeps wake frames" in capsys.readouterr().err
