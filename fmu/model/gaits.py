@@ -9,8 +9,10 @@ the beat phase in radians, integrated from the frequency by the caller so a freq
 the shape continuous, and ``omega = d theta / dt``), its ``amplitude`` input and
 ``with_amplitude``, whether the body may recoil laterally when it swims freely
 (``lateral_recoil``), and its peak-to-peak tail excursion (``tail_excursion``, the A of
-St = f A / U). :func:`gait_from_spec` builds the gait a spec names. This module loads no numba
-kernel until a wave's shape is asked for, so linear theory can use it without the panel solver.
+St = f A / U), and the point the hydrodynamic moment is taken about (``moment_point``: a wave's
+reference point, a plate's pivot). :func:`gait_from_spec` builds the gait a spec names. This module
+loads no numba kernel until a wave's shape is asked for, so linear theory can use it without the
+panel solver.
 """
 
 from __future__ import annotations
@@ -65,6 +67,11 @@ class Gait(Protocol):
 
     def tail_excursion(self) -> float:
         """Peak-to-peak lateral excursion of the tail over a period (m)."""
+        ...
+
+    def moment_point(self, theta: float) -> tuple[float, float]:
+        """Where the hydrodynamic moment is taken at phase theta, relative to the reference point (m):
+        a wave's reference point itself, a plate's pivot."""
         ...
 
 
@@ -126,6 +133,10 @@ class TravellingWave:
     def tail_excursion(self) -> float:
         """The wave's prescribed peak-to-peak tail amplitude A (m)."""
         return self.amplitude
+
+    def moment_point(self, theta: float) -> tuple[float, float]:
+        """The reference point itself (the centre of mass, or the spine's midpoint with com = midpoint)."""
+        return 0.0, 0.0
 
     def max_slope(self) -> float:
         """Largest |dy/ds| over body and phase: it is reached at the tail."""
@@ -197,6 +208,10 @@ class RigidPlate:
         theta = np.linspace(0.0, 2.0 * math.pi, TAIL_PHASES)
         y = np.array([self.shape(th, 0.0)[1][-1] for th in theta])
         return float(y.max() - y.min())
+
+    def moment_point(self, theta: float) -> tuple[float, float]:
+        """The pivot, which heaves with the plate: (0, h0 sin theta) from the reference point."""
+        return 0.0, self.heave * math.sin(theta)
 
     def shape(self, theta: float, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         L, N = self.length, self.panels

@@ -599,6 +599,21 @@ class VortexFlow:
         v = 0.5 * (body.v[1:] + body.v[:-1]) - velocity[1]
         return float(-(load * (nx * u + ny * v)).sum())
 
+    def pressure_moment(self, sol: FlowSolution, point: np.ndarray) -> float:
+        """Moment of the panel loads about ``point`` (x, y), N m/m, counter-clockwise positive (nose-up
+        for the head at +x): M = sum_i load_i (m_i - point) x n_i, each panel's load (its pressure jump
+        times its length along its normal n_i) at its midpoint m_i, as the power takes it. Zero
+        before the first solve with a history."""
+        load = np.asarray(sol.panel_load, dtype=float)
+        if not load.any():
+            return 0.0
+        body = self.committed_body
+        tx, ty = np.diff(body.x), np.diff(body.y)
+        ell = np.hypot(tx, ty)
+        ax = 0.5 * (body.x[1:] + body.x[:-1]) - point[0]
+        ay = 0.5 * (body.y[1:] + body.y[:-1]) - point[1]
+        return float((load * (ax * tx + ay * ty) / ell).sum())  # a x n = a . t for n = z x t
+
     def total_circulation(self) -> float:
         """Bound plus all wake circulation at the last committed time (zero by Kelvin)."""
         return self.history[-1].bound_circulation + self.wake.total_circulation()

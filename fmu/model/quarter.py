@@ -52,6 +52,7 @@ import numpy as np
 
 from .panel import BACKWARD_ORDER, WAKE_ORDER, BodyState, Dynamics, FlowSolution, backward_weights
 from .quarter_kernels import deformation_power as power_kernel
+from .quarter_kernels import pressure_moment as moment_kernel
 from .quarter_solve import View, _Step, solve
 from .vortex import add_induced_velocity, influence
 from .wake import Steps, Wake
@@ -270,6 +271,25 @@ class QuarterFlow:
         stations = (b.x, b.y, b.u, b.v, b.tx, b.ty)
         return float(
             power_kernel(stations, ref, sol.gamma, tangential, load, sol.force_pressure, self.rho, self.h)
+        )
+
+    def pressure_moment(self, sol: FlowSolution, point: np.ndarray) -> float:
+        """Moment of the pressure loads about ``point`` (x, y), N m/m, counter-clockwise positive (nose-up
+        for the head at +x): M = int (r - point) x Delta p n ds with the lattice's loads where they act
+        (as deformation_power): the rate of mu_k over [s_k, s_(k+1)] with its lever arm integrated
+        exactly (a uniform load's moment over a stretch from r_a to r_b is Delta p (|r_b - point|^2 -
+        |r_a - point|^2) / 2, whatever the stretch's shape), the Kutta-Joukowski load at vortex k, the
+        junction load at the edge. Zero at the start (nothing solved with a history)."""
+        load = np.asarray(sol.panel_load, dtype=float)
+        if not load.any():
+            return 0.0
+        b = self.committed_body
+        assert b.tx is not None and b.ty is not None, "the quarter lattice needs the tangents"
+        tangential = sol.lagged_tangential(self.panels)
+        stations = (b.x, b.y, b.u, b.v, b.tx, b.ty)
+        p = np.asarray(point, dtype=float)
+        return float(
+            moment_kernel(stations, p, sol.gamma, tangential, load, sol.force_pressure, self.rho, self.h)
         )
 
     # -- the shed sheet's history and the wake's lattice view ----------------------------------------

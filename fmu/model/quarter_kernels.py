@@ -253,44 +253,84 @@ def iterate(s, c):  # pragma: no cover - jitted
 
 
 @kernel
+def load_parts(body, gamma, tangential, load, force_pressure, rho, h):  # pragma: no cover - jitted
+    """The lattice's pressure loads, each where it acts (quarter.QuarterFlow.deformation_power and
+    pressure_moment): (mu_rate, kj, junction). mu_rate_k = d mu_k/dt, the potential jump's rate,
+    constant between vortex k and k + 1 (the last up to the edge); kj_k = rho V_k Gamma_k, minus the
+    Kutta-Joukowski load along n at vortex k; junction, the load along the edge's normal (the
+    pressure force less the others). body: the stations (head, then per element its vortex and
+    collocation point, then the edge) as (x, y, u, v, t_x, t_y), n = (-t_y, t_x); load_k =
+    rho (h d(mu_mean_k)/dt - V_k Gamma_k), mu_mean_k = mu_(k-1)/4 + 3 mu_k/4 (mu_(-1) = 0)."""
+    x, y, u, v, tx, ty = body
+    N = gamma.shape[0]
+    mu_rate = np.empty(N)
+    kj = np.empty(N)
+    fx = 0.0
+    fy = 0.0
+    rate = 0.0
+    for k in range(N):
+        iv, nxt = 1 + 2 * k, 3 + 2 * k  # vortex k, vortex k + 1 (or the edge)
+        kj[k] = rho * tangential[k] * gamma[k]
+        rate = (4.0 * (load[k] + kj[k]) / (rho * h) - rate) / 3.0
+        mu_rate[k] = rate
+        fx += -rho * rate * (y[nxt] - y[iv]) + kj[k] * ty[iv]
+        fy += rho * rate * (x[nxt] - x[iv]) - kj[k] * tx[iv]
+    te = 2 * N + 1
+    junction = (force_pressure[0] - fx) * -ty[te] + (force_pressure[1] - fy) * tx[te]
+    return mu_rate, kj, junction
+
+
+@kernel
 def deformation_power(
     body, ref, gamma, tangential, load, force_pressure, rho, h
 ):  # pragma: no cover - jitted
     """P = -int delta_p w ds (W/m), w = n . (v - ref) (quarter.QuarterFlow.deformation_power): the
-    body's stations (head, then per element its vortex and collocation point, then the edge) as
-    (x, y, u, v, t_x, t_y) (n = (-t_y, t_x)), the reference velocity ref = (U, V), and the
-    solution's circulations, tangential relative velocities at the vortices, element loads
-    rho (h d(mu_mean_k)/dt - V_k Gamma_k) and pressure force.
+    body's stations and the solution's loads as :func:`load_parts` takes them, the reference
+    velocity ref = (U, V).
 
-    d mu_k/dt from the loads: mu_mean_k = mu_(k-1)/4 + 3 mu_k/4 (mu_(-1) = 0). Element k's mu_k
-    weighs int w over [s_k, s_(k+1)] (Simpson; the last, 3h/4 long: h (3 w_v + 9 w_c) / 16); the
-    point load -rho V_k Gamma_k weighs w at vortex k; the junction load, the pressure force less
-    the lattice's loads along the edge's normal, weighs w at the edge."""
+    Element k's mu_k weighs int w over [s_k, s_(k+1)] (Simpson; the last, 3h/4 long:
+    h (3 w_v + 9 w_c) / 16); the point load -rho V_k Gamma_k weighs w at vortex k; the junction load
+    weighs w at the edge."""
     x, y, u, v, tx, ty = body
+    mu_rate, kj, junction = load_parts(body, gamma, tangential, load, force_pressure, rho, h)
     N = gamma.shape[0]
     power = 0.0
-    fx = 0.0
-    fy = 0.0
-    mu_rate = 0.0
     for k in range(N):
-        iv, ic, nxt = (
-            1 + 2 * k,
-            2 + 2 * k,
-            3 + 2 * k,
-        )  # vortex k, its collocation point, vortex k + 1 (or the edge)
+        iv, ic, nxt = 1 + 2 * k, 2 + 2 * k, 3 + 2 * k  # vortex k, its collocation point, the next
         wv = -ty[iv] * (u[iv] - ref[0]) + tx[iv] * (v[iv] - ref[1])
         wc = -ty[ic] * (u[ic] - ref[0]) + tx[ic] * (v[ic] - ref[1])
-        kj = rho * tangential[k] * gamma[k]  # minus the Kutta-Joukowski load
-        mu_rate = (4.0 * (load[k] + kj) / (rho * h) - mu_rate) / 3.0
         if k < N - 1:
             wn = -ty[nxt] * (u[nxt] - ref[0]) + tx[nxt] * (v[nxt] - ref[1])
             span = h / 6.0 * (wv + 4.0 * wc + wn)
         else:
             span = h * (3.0 * wv + 9.0 * wc) / 16.0
-        power += -rho * mu_rate * span + kj * wv
-        fx += -rho * mu_rate * (y[nxt] - y[iv]) + kj * ty[iv]
-        fy += rho * mu_rate * (x[nxt] - x[iv]) - kj * tx[iv]
+        power += -rho * mu_rate[k] * span + kj[k] * wv
     te = 2 * N + 1
     nx, ny = -ty[te], tx[te]
-    junction = (force_pressure[0] - fx) * nx + (force_pressure[1] - fy) * ny
     return power - junction * (nx * (u[te] - ref[0]) + ny * (v[te] - ref[1]))
+
+
+@kernel
+def pressure_moment(
+    body, point, gamma, tangential, load, force_pressure, rho, h
+):  # pragma: no cover - jitted
+    """M = int (r - point) x delta_p n ds (N m/m, counter-clockwise: nose-up for a head at +x), the
+    moment of the lattice's pressure loads (:func:`load_parts`, same arguments) about ``point``.
+
+    A uniform load p n ds on a stretch of the spine from r_a to r_b has the moment
+    p int (r - point) x R(dr) = p int (r - point) . dr = p (|r_b - point|^2 - |r_a - point|^2) / 2
+    (R a quarter turn, n ds = R(dr)): exact whatever the spine's shape between the points, as the
+    force's rho mu_rate R(r_b - r_a) is. The point loads act at the vortices and the edge."""
+    x, y, u, v, tx, ty = body
+    mu_rate, kj, junction = load_parts(body, gamma, tangential, load, force_pressure, rho, h)
+    N = gamma.shape[0]
+    moment = 0.0
+    for k in range(N):
+        iv, nxt = 1 + 2 * k, 3 + 2 * k
+        ax, ay = x[iv] - point[0], y[iv] - point[1]
+        bx, by = x[nxt] - point[0], y[nxt] - point[1]
+        moment += 0.5 * rho * mu_rate[k] * (bx * bx + by * by - ax * ax - ay * ay)
+        moment -= kj[k] * (ax * tx[iv] + ay * ty[iv])  # (r - point) x (-kj n) = -kj (r - point) . t
+    te = 2 * N + 1
+    ex, ey = x[te] - point[0], y[te] - point[1]
+    return moment + junction * (ex * tx[te] + ey * ty[te])

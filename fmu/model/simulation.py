@@ -44,6 +44,7 @@ RECORD_FIELDS = (
     "bound_circulation",  # m^2/s
     "total_circulation",  # bound + wake, zero by Kelvin
     "power",  # deformation power the body spends, W/m (see Simulation.deformation_power)
+    "moment",  # hydrodynamic moment about the gait's moment point, nose-up positive, N m/m
 )
 
 
@@ -342,6 +343,20 @@ class Simulation:
         """
         return self.flow.deformation_power(sol, self.velocity)
 
+    def hydrodynamic_moment(self, sol: FlowSolution) -> float:
+        """Moment of the hydrodynamic loads, N m/m, counter-clockwise (nose-up: the head is at +x), about
+        the gait's moment point (gaits.Gait.moment_point: a wave swimmer's reference point, a plate's
+        pivot) at the committed state: the pressure loads (the flow's pressure_moment) and, with
+        numerics.leading_edge_suction, the suction acting at the head (as hydrodynamic_force)."""
+        dx, dy = self.gait.moment_point(self.theta)
+        point = np.array([self.position[0] + dx, self.position[1] + dy])
+        moment = self.flow.pressure_moment(sol, point)
+        if self.spec.numerics.leading_edge_suction:
+            head = self.flow.committed_body
+            ax, ay = head.x[0] - point[0], head.y[0] - point[1]
+            moment += float(ax * sol.suction[1] - ay * sol.suction[0])
+        return moment
+
     def _record(self, sol: FlowSolution) -> None:
         f = self.hydrodynamic_force(sol)
         r = self._rec
@@ -364,6 +379,7 @@ class Simulation:
             sol.bound_circulation,
             self.flow.total_circulation(),
             self.deformation_power(sol),
+            self.hydrodynamic_moment(sol),
         )
         if self._n_rec == r.shape[0]:
             self._rec = r = np.concatenate((r, np.empty_like(r)))

@@ -53,6 +53,32 @@ def theodorsen_lift(
     return complex(non_circ + circ)
 
 
+def theodorsen_moment(
+    k: float, speed: float, chord: float, density: float, heave: float, pitch: complex, pivot: float
+) -> complex:
+    """Complex amplitude (N m/m, nose-up positive) of the moment about the pivot of a plate heaving
+    h0 sin(wt) and pitching Im(pitch e^{iwt}) about it (the arguments of :func:`theodorsen_lift`).
+
+    Theodorsen (h positive down, pivot a semichords aft of mid-chord, a = 2 pivot - 1):
+        M = pi rho b^2 [b a h'' - U b (1/2 - a) a' - b^2 (1/8 + a^2) a'']
+            + 2 pi rho U b^2 (a + 1/2) C(k) [h' + U a + b (1/2 - a) a'],
+    the non-circulatory lift of the heave acting at mid-chord, the circulatory lift at the quarter
+    chord. Our heave is positive up, so h_Theodorsen = -y.
+    """
+    b = 0.5 * chord
+    w = 2.0 * k * speed / chord
+    a = 2.0 * pivot - 1.0
+    y = complex(heave)
+    al = complex(pitch)
+    hd, hdd = -1j * w * y, w * w * y
+    ad, add = 1j * w * al, -w * w * al
+    non_circ = (
+        math.pi * density * b * b * (b * a * hdd - speed * b * (0.5 - a) * ad - b * b * (0.125 + a * a) * add)
+    )
+    circ = 2.0 * math.pi * density * speed * b * b * (a + 0.5) * theodorsen(k)
+    return complex(non_circ + circ * (hd + speed * al + b * (0.5 - a) * ad))
+
+
 def garrick_heave_thrust_coefficient(k: float, heave_over_semichord: float) -> float:
     """Garrick: mean thrust coefficient (on 0.5 rho U^2 c, suction included) of pure heave.
 
