@@ -501,7 +501,9 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
 
     Free: U solves T(U) = F_D(U) (thrust quadratic in the spec's amplitude), the root a swimmer
     reaches from rest; without drag U = 2 pi f L / sigma*. Towed: the forces at the given speed, with
-    ``thrust_coefficient`` and ``lift_coefficient_amplitude`` (on 0.5 rho U^2 L). Always
+    ``thrust_coefficient`` and ``lift_coefficient_amplitude`` (on 0.5 rho U^2 L) and
+    ``moment_coefficient_amplitude`` and ``moment_coefficient_phase`` (on 0.5 rho U^2 L^2, about the
+    gait's moment point: :func:`moment_about_moment_point`). Always
     ``periods = 0``, ``residual = 0.0`` and ``method = "linear"``; a spec without a self-propelled
     state (or a towed speed of 0) gives ``converged = False`` with the reason in ``failure``.
     ``power`` is P of the module docstring (the mean power against the lateral pressure force, the
@@ -537,12 +539,14 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
         if U is None:
             return build(False, failure=failure)
     forces, h = swimmer_forces(spec, U, modes)
+    towed = spec.motion.type == "towed"
     return build(
         True,
         U=U,
         thrust=forces.thrust if spec.numerics.leading_edge_suction else forces.thrust_pressure,
         drag=float(_drag(spec, U)),
         lift_amplitude=abs(forces.lateral_force),
+        moment_harmonic=moment_about_moment_point(spec, forces) if towed else None,
         sigma=omega * spec.body.length / U,
         thrust_pressure=forces.thrust_pressure,
         suction=forces.suction,
@@ -551,6 +555,18 @@ def linear_result(spec: Spec | dict, modes: int = MODES) -> CaseResult:
         lateral_force_amplitude=abs(forces.lateral_force),
         V_amplitude=omega * abs(h),
     )
+
+
+def moment_about_moment_point(spec: Spec, forces: PlateForces) -> complex:
+    """The moment's complex amplitude X (N m/m, nose-up positive) about the gait's moment point, in
+    the panel method's convention M = Im(X e^{i omega t}) (= Re(i X e^{i omega t}): X = i M_re):
+    a plate's pivot, pivot L behind the head, M_p = M_mid + b (2 pivot - 1) F_y (the lateral force
+    acting at mid-chord has the lever b (1 - 2 pivot) behind the pivot); a wave swimmer's reference
+    point, at s = L/2 to first order, M_mid."""
+    moment = forces.moment
+    if spec.gait.type == "heave_pitch":
+        moment += 0.5 * spec.body.length * (2.0 * spec.gait.pivot - 1.0) * forces.lateral_force
+    return 1j * moment
 
 
 def _free_speed(spec: Spec, modes: int) -> tuple[float | None, str | None]:

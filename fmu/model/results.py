@@ -59,6 +59,18 @@ class CaseResult(BaseModel):
     lift_coefficient_amplitude: float | None = Field(
         None, description="towed runs: first-harmonic lateral force amplitude / (0.5 rho U^2 L)"
     )
+    moment_coefficient_amplitude: float | None = Field(
+        None,
+        description="towed runs: |M_1| / (0.5 rho U^2 L^2), M_1 the first harmonic of the hydrodynamic "
+        "moment M about the gait's moment point (a plate's pivot, a wave swimmer's reference point; "
+        "nose-up positive; docs/MODEL.md, Moment), M ~ |M_1| sin(theta + phase), theta the beat phase",
+    )
+    moment_coefficient_phase: float | None = Field(
+        None,
+        description="towed runs: the phase of M_1 in degrees, (-180, 180], by which the moment leads "
+        "sin(theta), theta the beat phase (a plate heaves h0 sin(theta); the wave is "
+        "y ~ sin(2 pi s / lambda - theta))",
+    )
     froude_efficiency: float | None = Field(
         None,
         description="towed runs: U thrust / P, thrust the result's (pressure, with suction when "
@@ -90,13 +102,17 @@ class CaseResult(BaseModel):
         drag: float | None = None,
         lift_amplitude: float | None = None,
         power: float | None = None,
+        moment_harmonic: complex | None = None,
         **extras: Any,
     ) -> CaseResult:
         """The result of a run of ``spec`` at beat ``frequency`` (Hz) and tail excursion ``amplitude``
         A (m, peak to peak): St = f A / U (None unless U > 0), Re = |U| L / nu, Sw = omega A L / nu,
         A* = A / L; for a towed run with U > 0 also thrust_coefficient = thrust / q and, from the
         lateral force's first-harmonic amplitude ``lift_amplitude`` (N/m),
-        lift_coefficient_amplitude = lift_amplitude / q, q = 0.5 rho U^2 L. From the mean ``power`` P
+        lift_coefficient_amplitude = lift_amplitude / q, q = 0.5 rho U^2 L, and from the moment's
+        first harmonic ``moment_harmonic`` (N m/m, complex X with M ~ Im(X e^{i theta}), theta the
+        beat phase) moment_coefficient_amplitude = |X| / (q L) and moment_coefficient_phase =
+        arg X in degrees. From the mean ``power`` P
         (W/m): power_coefficient = P / (0.5 rho U^3 L) and cost_of_transport = P / (M U) (None unless
         U > 0), and for a towed run froude_efficiency = U thrust / P (None unless P > 0). A residual
         that is not finite is None. ``extras``: further fields (method-specific diagnostics)."""
@@ -135,6 +151,8 @@ class CaseResult(BaseModel):
             fields["thrust_coefficient"] = thrust / q
             if lift_amplitude is not None:
                 fields["lift_coefficient_amplitude"] = lift_amplitude / q
+            if moment_harmonic is not None:
+                fields.update(moment_fields(spec, U, moment_harmonic))
         return cls(**fields)
 
     def document(self) -> dict[str, Any]:
@@ -161,10 +179,25 @@ def power_fields(spec: Spec, U: float, thrust: float | None, power: float) -> di
     return fields
 
 
+def moment_fields(spec: Spec, U: float, moment_harmonic: complex) -> dict[str, Any]:
+    """A towed run's moment fields from the moment's first harmonic X (N m/m; M ~ Im(X e^{i theta}),
+    theta the beat phase) at the towed speed U > 0: moment_coefficient_amplitude = |X| / (0.5 rho
+    U^2 L^2) and moment_coefficient_phase = arg X in degrees, (-180, 180]."""
+    L, rho = spec.body.length, spec.fluid.density
+    X = complex(moment_harmonic)
+    return {
+        "moment_coefficient_amplitude": abs(X) / (0.5 * rho * U * U * L * L),
+        "moment_coefficient_phase": math.degrees(math.atan2(X.imag, X.real)),
+    }
+
+
 # The contract fields every result carries (a towed run adds TOWED_FIELDS); the rest are extras.
 RESULT_FIELDS = (
     *("St", "Re", "Sw", "A_star", "U", "thrust", "drag"),
     *("power", "power_coefficient", "cost_of_transport"),
     *("periods", "converged", "residual", "spec", "version"),
 )
-TOWED_FIELDS = ("thrust_coefficient", "lift_coefficient_amplitude", "froude_efficiency")
+TOWED_FIELDS = (
+    *("thrust_coefficient", "lift_coefficient_amplitude", "froude_efficiency"),
+    *("moment_coefficient_amplitude", "moment_coefficient_phase"),
+)

@@ -281,6 +281,8 @@ def summarise(
             fields["lift_amplitude"] = abs(
                 first_harmonic(rec["t"][last], rec["lateral_force"][last], 2.0 * math.pi * f)
             )
+            # against the beat phase theta (the heave's h0 sin theta, the wave's sin(k s - theta))
+            fields["moment_harmonic"] = first_harmonic(rec["theta"][last], rec["moment"][last], 1.0)
         if not converged and failure is None:
             failure = _not_steady(sim, periods, residual)
     result = CaseResult.build(

@@ -25,7 +25,10 @@ CONTRACT = (
     "spec",
     "version",
 )
-TOWED = ("thrust_coefficient", "lift_coefficient_amplitude", "froude_efficiency")
+TOWED = (
+    *("thrust_coefficient", "lift_coefficient_amplitude", "froude_efficiency"),
+    *("moment_coefficient_amplitude", "moment_coefficient_phase"),
+)
 
 
 def run_cli(*args):

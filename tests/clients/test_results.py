@@ -73,6 +73,7 @@ def test_sweep_constant_reads_a_quantity_the_fit_adds_beyond_the_named_ones():
 def test_the_cli_table_rows_are_the_model_contract_fields(capsys):
     towed = _case(0.05, thrust=-0.1, drag=0.0, thrust_coefficient=-0.8, lift_coefficient_amplitude=0.3)
     towed |= {"power": 0.2, "power_coefficient": 3.2, "cost_of_transport": 0.004, "froude_efficiency": None}
+    towed |= {"moment_coefficient_amplitude": 0.01, "moment_coefficient_phase": -15.0}
     towed |= {"Sw": 2e5, "periods": 8, "residual": 1e-3, "version": "x", "failure": "not steady"}
     local.print_table(towed)
     rows = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
