@@ -93,7 +93,7 @@ def test_a_run_gives_its_time_series_and_figure(tmp_path):
     assert r.converged and 0.15 < r.St < 0.3
     assert seen and all(0 <= f <= 1 for f in seen) and seen == sorted(seen)
     ts = r.timeseries
-    assert list(ts.columns) == ["t", "U", "V", "x", "y", "thrust", "lateral_force", "drag", "power"]
+    assert list(ts.columns) == ["t", "U", "V", "x", "y", "thrust", "lateral_force", "drag", "power", "moment"]
     # One row per solver step and the initial state; the time step is T / steps_per_period.
     assert len(ts) == r.periods * COARSE["steps_per_period"] + 1
     assert ts.t.iloc[-1] == pytest.approx(r.periods / r.spec["gait"]["frequency"])

@@ -3,7 +3,8 @@
 Columns (SERIES_COLUMNS, SI units, forces and power per unit span): ``t`` [s], ``U``, ``V`` [m/s]
 (velocity of the reference point), ``x``, ``y`` [m] (its position), ``thrust`` [N/m] (hydrodynamic
 force along +x, the swimming direction), ``lateral_force`` [N/m] (along +y), ``drag`` [N/m]
-(parasitic drag, positive against forward motion) and ``power`` [W/m].
+(parasitic drag, positive against forward motion), ``power`` [W/m] and ``moment`` [N.m/m] (the
+hydrodynamic moment about the gait's moment point, nose-up positive: below).
 
 Sampling: one row per recorded sample of the Simulation, that is the initial state at t = 0 (where
 the forces and the power are 0: nothing has been solved with a history yet) and then one row after
@@ -31,11 +32,23 @@ load times the velocity at its collocation point) is first order: +10.5, +5.7, +
 panels (U = 0.42 m/s). At a finite amplitude the mean also carries its O(A*^2) departure from linear
 theory (about +1.1 % at A* = 0.04, U = 0.4 m/s).
 
+Moment. ``moment`` is the moment of the hydrodynamic loads about the gait's moment point (a wave
+swimmer's reference point, its centre of mass by default; a heave/pitch plate's pivot, heaving with
+it), counter-clockwise positive, i.e. nose-up (the head is at +x):
+
+    M = int (r - r_p) x delta_p n ds        [N.m/m]
+
+plus, with numerics.leading_edge_suction, the suction's moment at the head (as ``thrust`` and
+``lateral_force`` include it). On the quarter lattice each part of the pressure acts where its force
+does, with the potential jump's lever arm integrated exactly (QuarterFlow.pressure_moment): second
+order in 1/N for the amplitude (towed heaving plate against Theodorsen: docs/MODEL.md, "Moment"); on
+the node lattice each panel's load at its midpoint.
+
 Files, by the extension of the path (:func:`format_of`):
 
 - CSV (``.csv``): a first line ``# flexswim timeseries | units: t [s], U [m/s], ... | sampling: ... |
   spec: {JSON}`` (one line; the spec JSON has no line breaks), then the column names
-  ``t,U,V,x,y,thrust,lateral_force,drag,power`` and one row per sample, every number written with
+  ``t,U,V,x,y,thrust,lateral_force,drag,power,moment`` and one row per sample, every number written with
   17 significant digits (``%.17g``), so it reads back to the same float64 as the HDF5 holds. No
   sidecar file: one run, one file. Read with ``numpy.loadtxt(path, delimiter=",", skiprows=2)``,
   ``pandas.read_csv(path, comment="#")`` or :func:`read_timeseries`.
@@ -69,6 +82,12 @@ SERIES_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("lateral_force", "N/m", "hydrodynamic force along +y"),
     ("drag", "N/m", "parasitic drag, positive against forward motion"),
     ("power", "W/m", "hydrodynamic power of the body's deformation, - int delta_p n . (v - (U, V)) ds"),
+    (
+        "moment",
+        "N.m/m",
+        "hydrodynamic moment about the gait's moment point (a plate's pivot, a wave swimmer's reference "
+        "point), nose-up positive, int (r - r_p) x delta_p n ds",
+    ),
 )
 COLUMNS = tuple(c[0] for c in SERIES_COLUMNS)
 UNITS = {name: unit for name, unit, _ in SERIES_COLUMNS}

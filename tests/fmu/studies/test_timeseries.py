@@ -69,7 +69,7 @@ def test_the_series_covers_the_run_and_its_last_period_mean_is_the_result_speed(
 
 def test_every_column_has_its_unit_in_both_files(both):
     expected = {"t": "s", "U": "m/s", "V": "m/s", "x": "m", "y": "m", "thrust": "N/m"}
-    expected |= {"lateral_force": "N/m", "drag": "N/m", "power": "W/m"}
+    expected |= {"lateral_force": "N/m", "drag": "N/m", "power": "W/m", "moment": "N.m/m"}
     header, names = both["run.csv"][1].read_text().splitlines()[:2]
     assert header.startswith("#") and names.split(",") == list(expected)
     for name, unit in expected.items():
