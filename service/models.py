@@ -51,7 +51,7 @@ class SimulationJob(JobModel):
     what: ClassVar[str] = "a simulation job"
     kind: Literal["simulation"]
     spec: SpecIn = Field(default_factory=Spec, description="the simulation; defaults: the paper's setup")
-    animate: bool = Field(
+    animate: Flag = Field(
         False,
         description="also record the wake (4 frames per beat period) and draw its animation, a GIF at "
         "GET /v1/jobs/{id}/animation (some seconds more per job)",

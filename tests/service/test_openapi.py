@@ -133,8 +133,8 @@ def test_api_conforms_to_its_openapi_document(tmp_path):
         # Every phase: examples, coverage and fuzzing with 100 cases per operation; the stateful
         # sequences with 20 (100 take 5.5 min of the suite's time on 2 cores: they were run once
         # by hand with 100: docs/RELIABILITY.md, section 3).
-        # (the stateful phase reaches the 9 operations that have links; all 11 in the others)
-        for phases, examples, tested in (("examples,coverage,fuzzing", "100", 11), ("stateful", "20", 9)):
+        # (the stateful phase reaches the 10 operations that have links; all 12 in the others)
+        for phases, examples, tested in (("examples,coverage,fuzzing", "100", 12), ("stateful", "20", 10)):
             cmd = [
                 str(Path(sys.executable).with_name("schemathesis")),
                 "run",

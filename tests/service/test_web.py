@@ -181,6 +181,7 @@ def test_a_bad_value_shows_the_services_message_beside_its_field(server, browser
     problem = server.post("/v1/jobs", json=body).json()
     assert shown == {e["field"].removeprefix("spec."): e["message"] for e in problem["errors"]}
     screenshot(browser, "form-error", 1280)
+    assert_own_assets(browser)
     # A check of the whole spec (the amplitude against the body's length and the spine): its message,
     # which names the amplitude, is shown at the amplitude.
     shown = submit_and_read({"gait.amplitude": "0.9"}, ["gait.amplitude"])
@@ -232,6 +233,7 @@ def test_a_job_submitted_with_animate_shows_its_wake_animation(server, browser):
     assert width > 0
     assert server.get(f"/v1/jobs/{job_id}/figures").json()["animation"] == f"/v1/jobs/{job_id}/animation"
     assert not console_errors(browser)
+    assert_own_assets(browser)
 
 
 def test_cancel_from_the_job_page(server, browser):
@@ -243,6 +245,7 @@ def test_cancel_from_the_job_page(server, browser):
     wait_for(lambda: by(browser, "#job-status").text == "cancelled", what="cancelled on the page")
     assert _wait(server, job["id"])["status"] == "cancelled"
     assert not all_by(browser, "#cancel-job")
+    assert_own_assets(browser)
 
 
 def test_an_unknown_job_says_so(server, browser):
@@ -286,6 +289,7 @@ def test_with_api_keys_a_wrong_key_sees_nothing(tmp_path):
                 wait_for(lambda: all_by(driver, "#job-status, #job-missing"), what="the job page")
                 assert bool(all_by(driver, "#job-status")) == sees, key
                 assert message
+                assert_own_assets(driver)
                 screenshot(driver, f"keys-{key}", 1280)
                 driver.get(base + "/")
         finally:
