@@ -180,8 +180,9 @@ DERIVED = {
 
 
 def layout_description() -> str:
-    """LAYOUT as text, for a hash of what a state holds (a changed layout changes it)."""
-    return json.dumps(_describe(LAYOUT), sort_keys=True)
+    """LAYOUT and the recorded fields (the columns of ``_rec``) as text, for a hash of what a state
+    holds (a changed layout, or a record field added, changes it)."""
+    return json.dumps({**_describe(LAYOUT), "record": list(RECORD_FIELDS)}, sort_keys=True)
 
 
 def _describe(kind: Any) -> Any:
