@@ -26,6 +26,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from pydantic import PrivateAttr
+
 from flexswim.fmu.model.results import CaseResult
 from flexswim.fmu.model.schema import Spec
 
@@ -86,6 +88,8 @@ class Result(CaseResult):
     [N/m], periods, converged, residual, spec, ...; ``units`` maps each to its unit), plus the run's
     time series and figure. ``to_dict()`` is the JSON document (``flexswim simulate --json``)."""
 
+    _recorder: Any = PrivateAttr(default=None)  # the wake frames simulate(frames_per_period=N) kept
+
     @property
     def units(self) -> dict[str, str]:
         """{field: unit} for the dimensional fields (from the fields' descriptions)."""
@@ -125,7 +129,7 @@ class Result(CaseResult):
         from flexswim.fmu.studies.animation import write_animation
 
         sim = self._kept()
-        recorder = getattr(self, "_recorder", None)
+        recorder = self._recorder
         if recorder is None:
             raise ValueError("no wake frames were kept: run simulate(..., frames_per_period=4) to animate")
         rec = sim.records()

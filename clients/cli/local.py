@@ -212,8 +212,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             stop=interrupt.is_set,
             observe=recorder,
         )
-        result._recorder = recorder  # for --animate (a private attribute: never in the document)
-        code = _write_simulation(args, spec, result, bar, plot_fmt)
+        code = _write_simulation(args, spec, result, bar, plot_fmt, recorder)
     return EXIT_INTERRUPTED if getattr(result, "interrupted", False) else code
 
 
@@ -221,8 +220,9 @@ class _NotWritten(Exception):
     """An output simulate cannot write, with the reason."""
 
 
-def _write_output(option: str, path, result: CaseResult, spec, plot_fmt) -> None:
-    """Write simulate's --plot or --timeseries file of a run (its Simulation kept in the result)."""
+def _write_output(option: str, path, result: CaseResult, spec, plot_fmt, recorder=None) -> None:
+    """Write simulate's --plot, --timeseries or --animate file of a run (its Simulation kept in the
+    result; ``recorder``: the wake frames kept, for --animate and an HDF5 file's wake history)."""
     sim = result.simulation
     if option == "--plot":
         from flexswim.fmu.studies.plots import plot_run
@@ -237,7 +237,7 @@ def _write_output(option: str, path, result: CaseResult, spec, plot_fmt) -> None
 
         rec = sim.records()
         n = write_animation(
-            result._recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
+            recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
         )
         print(f"flexswim: wrote {path} ({n} frames)", file=sys.stderr)
         return
@@ -246,14 +246,16 @@ def _write_output(option: str, path, result: CaseResult, spec, plot_fmt) -> None
     series = timeseries.series_from_simulation(sim)
     timeseries.write_timeseries(path, series, spec, timeseries.wake_snapshot(sim))
     history = ""
-    if result._recorder is not None and timeseries.format_of(path) == "hdf5":
+    if recorder is not None and timeseries.format_of(path) == "hdf5":
         from flexswim.fmu.studies.animation import write_wake_history
 
-        history = f", a wake history of {write_wake_history(path, result._recorder)} frames"
+        history = f", a wake history of {write_wake_history(path, recorder)} frames"
     print(f"flexswim: wrote {path} ({len(series['t'])} rows{history})", file=sys.stderr)
 
 
-def _write_simulation(args: argparse.Namespace, spec, result: CaseResult, bar: ProgressBar, plot_fmt) -> int:
+def _write_simulation(
+    args: argparse.Namespace, spec, result: CaseResult, bar: ProgressBar, plot_fmt, recorder=None
+) -> int:
     """simulate's outputs: the figure and the time series if asked for, then the result (JSON or
     table), then the errors; the exit code (1: not converged or an output not written)."""
     if not getattr(result, "interrupted", False):  # an interrupted run's bar stays where it was
@@ -267,7 +269,7 @@ def _write_simulation(args: argparse.Namespace, spec, result: CaseResult, bar: P
         try:
             if sim is None:  # answered without a run (a free swimmer that does not beat)
                 raise _NotWritten(result.note)
-            _write_output(option, path, result, spec, plot_fmt)
+            _write_output(option, path, result, spec, plot_fmt, recorder)
         except Exception as exc:  # whatever goes wrong with a file, the result is printed
             errors.append(f"cannot write {option} {path}: {exc or type(exc).__name__}")
     doc = explain_tethered(result.document())
