@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from flexswim.fmu import __version__
-from flexswim.fmu.model.results import RESULT_FIELDS, CaseResult
+from flexswim.fmu.model.results import RESULT_FIELDS, TOWED_FIELDS, CaseResult
 from flexswim.fmu.model.schema import Spec
 
 from .cache import ResultCache
@@ -241,6 +241,7 @@ CSV_FIELDS = (
     "study",
     "hash",
     *(f for f in RESULT_FIELDS if f not in ("spec", "version")),
+    *TOWED_FIELDS,  # empty for free swimmers
     *SPEC_COLUMNS,
     "wall_time",
     "failure",

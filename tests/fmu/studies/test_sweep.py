@@ -258,3 +258,28 @@ def test_embedded_workers_compute_below_the_callers_priority():
         client.close()
         cluster.close()
     assert niceness == [min(own + WORKER_NICENESS, 19)] and os.nice(0) == own
+
+
+def test_cases_csv_carries_the_towed_fields(tmp_path):
+    # A towed case's coefficients (thrust, lift, moment) reach cases.csv; a free case leaves them empty.
+    import csv
+
+    from flexswim.fmu.model.results import TOWED_FIELDS
+    from flexswim.fmu.model.schema import Spec
+    from flexswim.fmu.model.steady import run
+    from flexswim.fmu.studies.sweep import write_outputs
+
+    linear = {"numerics": {"method": "linear"}, "gait": {"amplitude": 0.02}}
+    towed = run(Spec.model_validate(linear | {"motion": {"type": "towed", "speed": 1.0}})).document()
+    free = run(Spec.model_validate(linear)).document()
+    write_outputs({"cases": [towed, free], "fit": {}}, tmp_path, figures=False)
+    with (tmp_path / "cases.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    for field in TOWED_FIELDS:
+        if towed[field] is None:  # undefined (a Froude efficiency where the body takes power): empty
+            assert rows[0][field] == "", field
+        else:
+            assert float(rows[0][field]) == pytest.approx(towed[field], rel=1e-6), field
+        assert rows[1][field] == "", field
+    assert float(rows[0]["moment_coefficient_amplitude"]) > 0
+    assert "moment_coefficient_amplitude" in TOWED_FIELDS
