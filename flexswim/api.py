@@ -113,7 +113,8 @@ class Result(CaseResult):
     def timeseries(self) -> Any:
         """The run's time series as a pandas DataFrame: one row per solver step (and the initial
         state), the columns of ``flexswim simulate --timeseries`` (t [s], U, V [m/s], x, y [m],
-        thrust, lateral_force, drag [N/m], power [W/m]); ``.attrs`` holds ``units`` and ``spec``."""
+        thrust, lateral_force, drag [N/m], power [W/m], moment [N.m/m]); ``.attrs`` holds ``units`` and
+        ``spec``."""
         import pandas as pd
 
         from flexswim.fmu.studies.timeseries import SERIES_COLUMNS, series_from_simulation

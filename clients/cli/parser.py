@@ -115,9 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         metavar="FILE.csv|h5",
         help="write the time series, one row per solver step (plus t = 0): t [s], U, V [m/s], x, y [m], "
-        "thrust, lateral_force, drag [N/m], power [W/m] (the body's deformation power). .csv: a '#' "
-        "line with units and the spec JSON, then the columns; .h5/.hdf5: one dataset per column with "
-        "its unit, the spec as an attribute and the last wake (see flexswim.fmu.studies.timeseries)",
+        "thrust, lateral_force, drag [N/m], power [W/m] (the body's deformation power), moment [N.m/m]. "
+        ".csv: a '#' line with units and the spec JSON, then the columns; .h5/.hdf5: one dataset per "
+        "column with its unit, the spec as an attribute and the last wake (see "
+        "flexswim.fmu.studies.timeseries)",
     )
     s.add_argument(
         "--animate",

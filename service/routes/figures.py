@@ -68,7 +68,7 @@ def get_figure(job: JobDep, name: str, store: StoreDep, who: OwnerDep) -> Respon
     responses={
         200: {
             "content": {t.split(";")[0]: {} for t in TIMESERIES_TYPES.values()},
-            "description": "the series: t, U, V, x, y, thrust, lateral_force, drag, power",
+            "description": "the series: t, U, V, x, y, thrust, lateral_force, drag, power, moment",
         },
         **UNAUTHORIZED,
         404: problem_doc("no such job, or no time series (not a simulation, or not finished)"),
