@@ -283,3 +283,19 @@ def test_cases_csv_carries_the_towed_fields(tmp_path):
         assert rows[1][field] == "", field
     assert float(rows[0]["moment_coefficient_amplitude"]) > 0
     assert "moment_coefficient_amplitude" in TOWED_FIELDS
+
+
+@pytest.mark.slow
+def test_the_embedded_clusters_dashboard_is_served():
+    # Its URL is logged (flexswim serve, sweeps): it answers with Dask's dashboard, not "install bokeh".
+    import httpx
+    from flexswim.fmu.studies.sweep import dask_client
+
+    client, cluster = dask_client(None, 1, None, None, cases=1)
+    try:
+        page = httpx.get(client.dashboard_link, follow_redirects=True, timeout=30)
+        assert page.status_code == 200 and "Bokeh" in page.text
+        assert "for the dashboard" not in page.text  # distributed's page when bokeh is missing
+    finally:
+        client.close()
+        cluster.close()
