@@ -182,3 +182,13 @@ def test_no_part_of_the_import_root_imports_its_api():
         if pattern.match(line)
     ]
     assert not hits, hits
+
+
+def test_every_test_module_has_its_own_name():
+    """The test folders are not packages: pytest imports each module by its file name, and of two with
+    one name it collects only the first (tests/fmu/model/test_power.py went uncollected beside
+    tests/fmu/fmi/test_power.py)."""
+    names: dict[str, list[str]] = {}
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
+        names.setdefault(path.name, []).append(str(path.relative_to(ROOT)))
+    assert not {n: p for n, p in names.items() if len(p) > 1}
