@@ -85,8 +85,10 @@ def _progress(progress: Progress | bool | None) -> tuple[Progress | None, Callab
 class Result(CaseResult):
     """The steady state of one simulation: the fields of
     :class:`flexswim.fmu.model.results.CaseResult` (St, Re, Sw, A_star, U [m/s], thrust and drag
-    [N/m], periods, converged, residual, spec, ...; ``units`` maps each to its unit), plus the run's
-    time series and figure. ``to_dict()`` is the JSON document (``flexswim simulate --json``)."""
+    [N/m], power [W/m], power_coefficient, cost_of_transport [J/(kg m)], periods, converged,
+    residual, spec, ...; towed runs their coefficients; ``units`` maps each to its unit), plus the
+    run's time series, figure and (with the frames kept) animation. ``to_dict()`` is the JSON
+    document (``flexswim simulate --json``)."""
 
     _recorder: Any = PrivateAttr(default=None)  # the wake frames simulate(frames_per_period=N) kept
 
