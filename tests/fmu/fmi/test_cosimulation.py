@@ -1,6 +1,7 @@
 """The Swimmer FMU as a co-simulation host drives it: any communication step, input steps, refusals.
 
-Small numerics (10 panels, 30 steps per period). The FMI 2.0 and 3.0 FMUs are built once per module
+Small numerics (10 panels, 30 steps per period). The FMI 2.0 and 3.0 FMUs are built once per test
+process
 and pass the same tests (``any_fmu``); the FMI 2.0 one is the reference of the 3.0 one's outputs.
 """
 
@@ -16,7 +17,6 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from flexswim.fmu.fmi.build import build_fmu  # noqa: E402
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from test_fmu import Slave  # noqa: E402  (same folder, on sys.path under pytest)
@@ -24,29 +24,14 @@ from test_fmu import Slave  # noqa: E402  (same folder, on sys.path under pytest
 NUMERICS = {"panels": 10, "steps_per_period": 30}
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """The FMU of an FMI version, built once per module."""
-    paths = {}
-
-    def get(version):
-        if version == 3:
-            pytest.importorskip("pythonfmu3")
-        if version not in paths:
-            paths[version] = build_fmu(tmp_path_factory.mktemp(f"fmu{version}") / "Swimmer.fmu", fmi=version)
-        return paths[version]
-
-    return get
-
-
 @pytest.fixture
-def fmu_path(built):
-    return built(2)
+def fmu_path(built_fmus):  # conftest.py
+    return built_fmus(2)
 
 
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
-def any_fmu(request, built):
-    return request.param, built(request.param)
+def any_fmu(request, built_fmus):
+    return request.param, built_fmus(request.param)
 
 
 def test_results_do_not_depend_on_the_communication_step(any_fmu):

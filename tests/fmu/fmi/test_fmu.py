@@ -24,7 +24,6 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from flexswim.fmu.fmi.build import build_fmu  # noqa: E402
 from flexswim.fmu.model.schema import Spec  # noqa: E402
 from flexswim.fmu.model.simulation import Simulation  # noqa: E402
 from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
@@ -43,21 +42,6 @@ OUTPUTS = ["thrust", "lateral_force", "drag", "U", "V", "x", "y", "U_mean", "thr
 OUTPUTS += ["residual", "steady", "power", "power_mean", "power_coefficient", "cost_of_transport"]
 OUTPUTS += ["froude_efficiency"]
 RECORDED = ["thrust", "lateral_force", "drag", "U", "V", "x", "y", "power"]
-
-
-@pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory):
-    """The FMU of an FMI version (2 or 3), built once per session."""
-    paths = {}
-
-    def get(version):
-        if version == 3:
-            pytest.importorskip("pythonfmu3")
-        if version not in paths:
-            paths[version] = build_fmu(tmp_path_factory.mktemp(f"fmu{version}") / "Swimmer.fmu", fmi=version)
-        return paths[version]
-
-    return get
 
 
 @pytest.fixture(scope="session")

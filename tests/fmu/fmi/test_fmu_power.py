@@ -1,7 +1,7 @@
 """The FMU's power outputs (issue 25): ``power``, ``power_mean``, ``power_coefficient``,
 ``cost_of_transport`` and ``froude_efficiency`` (swimmer_core's docstring, "Power").
 
-FMI 2.0 and 3.0, each FMU built once per module, driven through test_fmu's ``Slave``. The reference
+FMI 2.0 and 3.0, each FMU built once per test process, driven through test_fmu's ``Slave``. The reference
 is the model's Simulation of the same spec stepped at the same communication points (its ``power``
 record), and the model's one definition of the derived fields, ``results.power_fields``. Small
 numerics (10 panels, 20 steps per period, dt = 0.05 s at 1 Hz), a few periods: about a second each.
@@ -15,7 +15,6 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from flexswim.fmu.fmi.build import build_fmu  # noqa: E402
 from flexswim.fmu.model.results import power_fields  # noqa: E402
 from flexswim.fmu.model.schema import Body, Spec  # noqa: E402
 from flexswim.fmu.model.simulation import Simulation  # noqa: E402
@@ -27,23 +26,9 @@ DERIVED = ("power_coefficient", "cost_of_transport", "froude_efficiency")
 N = SMALL["steps_per_period"]  # the default frequency, 1 Hz: dt = 1 / N s
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    paths = {}
-
-    def get(version):
-        if version not in paths:
-            paths[version] = build_fmu(tmp_path_factory.mktemp(f"fmi{version}") / "Swimmer.fmu", fmi=version)
-        return paths[version]
-
-    return get
-
-
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
-def fmu(request, built):
-    if request.param == 3:
-        pytest.importorskip("pythonfmu3")
-    return built(request.param)
+def fmu(request, built_fmus):  # conftest.py
+    return built_fmus(request.param)
 
 
 def spec_of(motion: dict) -> Spec:

@@ -1,7 +1,7 @@
 """The FMU's heave/pitch gait (structural parameter ``gait = "heave_pitch"``, swimmer_core's GAITS).
 
 A towed heaving and pitching plate run through fmpy, FMI 2.0 and 3.0 (each FMU built once per
-module), against the CLI's towed result for the same spec (``flexswim simulate --gait heave_pitch
+test process), against the CLI's towed result for the same spec (``flexswim simulate --gait heave_pitch
 ... --towed-speed 1 --json --timeseries``): the same Simulation, stepped at the same dt, so with the
 communication step equal to the solver's dt every output at every step is bit-identical to the CLI's
 time series, and the period-mean thrust, the lift amplitude and St computed from the FMU's outputs
@@ -20,7 +20,6 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from flexswim.fmu.fmi.build import build_fmu  # noqa: E402
 from flexswim.fmu.fmi.swimmer_core import interpolate  # noqa: E402
 from flexswim.fmu.model.schema import HeavePitchGait, Spec  # noqa: E402
 from flexswim.fmu.model.simulation import Simulation  # noqa: E402
@@ -40,25 +39,9 @@ CLI_ARGS += ["--frequency", "0.5", "--towed-speed", "1", "--panels", "10", "--st
 SERIES = ["thrust", "lateral_force", "U", "V", "x", "y", "drag"]
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """The FMU of an FMI version, built once per module."""
-    paths = {}
-
-    def get(version):
-        if version not in paths:
-            folder = tmp_path_factory.mktemp(f"fmi{version}")
-            paths[version] = build_fmu(folder / "Swimmer.fmu", fmi=version)
-        return paths[version]
-
-    return get
-
-
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
-def fmu(request, built):
-    if request.param == 3:
-        pytest.importorskip("pythonfmu3")
-    return request.param, built(request.param)
+def fmu(request, built_fmus):  # conftest.py
+    return request.param, built_fmus(request.param)
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Serialized FMU states in a format that cannot run code (fmu/model/snapshot.py, swimmer_core).
 
-Through fmpy, for the FMI 2.0 and the FMI 3.0 FMU (each built once per module): a crafted pickle
+Through fmpy, for the FMI 2.0 and the FMI 3.0 FMU (each built once per test process): a crafted pickle
 that would write a file, random bytes, a truncated state, a state of another format or model version
 or interface, a non-finite or mistyped value, each given to DeSerializeFMUstate and SetFMUstate, is
 refused with the reason in the FMU's log, writes nothing, leaves the instance as it was, and the same
@@ -52,11 +52,8 @@ class Host(Slave):
 
 
 @pytest.fixture(scope="module", params=[2, 3], ids=["fmi2", "fmi3"])
-def fmu(request, tmp_path_factory):
-    if request.param == 3:
-        pytest.importorskip("pythonfmu3")
-    path = build_fmu(tmp_path_factory.mktemp(f"fmi{request.param}") / "Swimmer.fmu", fmi=request.param)
-    return request.param, path
+def fmu(request, built_fmus):  # conftest.py
+    return request.param, built_fmus(request.param)
 
 
 def open_host(fmu):
