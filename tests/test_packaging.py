@@ -13,8 +13,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
-import sysconfig
 import time
 import zipfile
 from pathlib import Path
@@ -22,6 +20,7 @@ from pathlib import Path
 import httpx
 import pytest
 from support.devcluster import free_port
+from support.venvs import pip_install, venv_seeing_dev_packages
 
 pytestmark = pytest.mark.slow
 
@@ -30,25 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _venv(tmp_path: Path, editable: bool) -> Path:
     env_dir = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
-    py = env_dir / "bin" / "python"
-    purelib = subprocess.run(
-        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
-    deps = sysconfig.get_paths()["purelib"]  # the development environment's packages (pip included)
-    Path(purelib, "flexswim_test_deps.pth").write_text(deps + "\n")
-    target = ["-e", str(ROOT)] if editable else [str(ROOT)]
-    p = subprocess.run(
-        [str(py), "-m", "pip", "install", "--quiet", "--no-deps", *target],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=600,
-    )
-    assert p.returncode == 0, p.stderr[-3000:]
+    py = venv_seeing_dev_packages(env_dir)
+    pip_install(py, *(["-e", str(ROOT)] if editable else [str(ROOT)]), cwd=tmp_path)
     return env_dir
 
 

@@ -18,7 +18,6 @@ import re
 import shutil
 import subprocess
 import sys
-import sysconfig
 import warnings
 import zipfile
 from pathlib import Path
@@ -31,6 +30,7 @@ pytest.importorskip("pythonfmu3")
 
 from flexswim.fmu.fmi import build, fronts  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
+from support.venvs import pip_install, venv_seeing_dev_packages  # noqa: E402
 from test_fmu import ERROR, LINUX, Slave  # noqa: E402  (same folder, on sys.path under pytest)
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -254,23 +254,7 @@ def _venv_with_the_wheel(tmp_path: Path) -> tuple[Path, Path]:
     assert p.returncode == 0, p.stderr[-3000:]
     (wheel,) = wheels.glob("flexswim-*.whl")
     env_dir = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
-    py = env_dir / "bin" / "python"
-    purelib = subprocess.run(
-        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
-    Path(purelib, "flexswim_test_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    p = subprocess.run(
-        [str(py), "-m", "pip", "install", "--quiet", "--no-deps", str(wheel)],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=600,
-    )
-    assert p.returncode == 0, p.stderr[-3000:]
+    pip_install(venv_seeing_dev_packages(env_dir), str(wheel), cwd=tmp_path)
     return env_dir, wheel
 
 
