@@ -591,13 +591,8 @@ class VortexFlow:
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
             return 0.0
-        body = self.committed_body
-        tx, ty = np.diff(body.x), np.diff(body.y)
-        ell = np.hypot(tx, ty)
-        nx, ny = -ty / ell, tx / ell  # the panels' normals, as in the kernels
-        u = 0.5 * (body.u[1:] + body.u[:-1]) - velocity[0]
-        v = 0.5 * (body.v[1:] + body.v[:-1]) - velocity[1]
-        return float(-(load * (nx * u + ny * v)).sum())
+        _ell, _tx, _ty, nx, ny, _cx, _cy, cu, cv = self._panels(self.committed_body)
+        return float(-(load * (nx * (cu - velocity[0]) + ny * (cv - velocity[1]))).sum())
 
     def pressure_moment(self, sol: FlowSolution, point: np.ndarray) -> float:
         """Moment of the panel loads about ``point`` (x, y), N m/m, counter-clockwise positive (nose-up
@@ -607,12 +602,8 @@ class VortexFlow:
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
             return 0.0
-        body = self.committed_body
-        tx, ty = np.diff(body.x), np.diff(body.y)
-        ell = np.hypot(tx, ty)
-        ax = 0.5 * (body.x[1:] + body.x[:-1]) - point[0]
-        ay = 0.5 * (body.y[1:] + body.y[:-1]) - point[1]
-        return float((load * (ax * tx + ay * ty) / ell).sum())  # a x n = a . t for n = z x t
+        _ell, tx, ty, _nx, _ny, cx, cy, _cu, _cv = self._panels(self.committed_body)
+        return float((load * ((cx - point[0]) * tx + (cy - point[1]) * ty)).sum())  # a x n = a . t, n = z x t
 
     def total_circulation(self) -> float:
         """Bound plus all wake circulation at the last committed time (zero by Kelvin)."""

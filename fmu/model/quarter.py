@@ -261,17 +261,12 @@ class QuarterFlow:
         rule exact for quadratics through vortex, collocation point and edge, h (3 w_v + 9 w_c) / 16
         (the edge's weight is 0). The Kutta-Joukowski load -rho V_k Gamma_k acts at vortex k, the
         junction load at the edge. Zero at the start (nothing solved with a history)."""
-        load = np.asarray(sol.panel_load, dtype=float)
-        if not load.any():
+        loads = self._loads(sol)
+        if loads is None:
             return 0.0
-        b = self.committed_body
-        assert b.tx is not None and b.ty is not None, "the quarter lattice needs the tangents"
-        tangential = sol.lagged_tangential(self.panels)
+        stations, gamma, tangential, load, force = loads
         ref = np.asarray(velocity, dtype=float)
-        stations = (b.x, b.y, b.u, b.v, b.tx, b.ty)
-        return float(
-            power_kernel(stations, ref, sol.gamma, tangential, load, sol.force_pressure, self.rho, self.h)
-        )
+        return float(power_kernel(stations, ref, gamma, tangential, load, force, self.rho, self.h))
 
     def pressure_moment(self, sol: FlowSolution, point: np.ndarray) -> float:
         """Moment of the pressure loads about ``point`` (x, y), N m/m, counter-clockwise positive (nose-up
@@ -280,17 +275,26 @@ class QuarterFlow:
         exactly (a uniform load's moment over a stretch from r_a to r_b is Delta p (|r_b - point|^2 -
         |r_a - point|^2) / 2, whatever the stretch's shape), the Kutta-Joukowski load at vortex k, the
         junction load at the edge. Zero at the start (nothing solved with a history)."""
+        loads = self._loads(sol)
+        if loads is None:
+            return 0.0
+        stations, gamma, tangential, load, force = loads
+        p = np.asarray(point, dtype=float)
+        return float(moment_kernel(stations, p, gamma, tangential, load, force, self.rho, self.h))
+
+    def _loads(
+        self, sol: FlowSolution
+    ) -> tuple[tuple, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """What the power and moment kernels take of a solution: (the committed body's stations x, y,
+        u, v, tx, ty; gamma, the tangential velocities at the vortices, the element loads, the pressure
+        force); None at the start (no load: nothing solved with a history)."""
         load = np.asarray(sol.panel_load, dtype=float)
         if not load.any():
-            return 0.0
+            return None
         b = self.committed_body
         assert b.tx is not None and b.ty is not None, "the quarter lattice needs the tangents"
-        tangential = sol.lagged_tangential(self.panels)
         stations = (b.x, b.y, b.u, b.v, b.tx, b.ty)
-        p = np.asarray(point, dtype=float)
-        return float(
-            moment_kernel(stations, p, sol.gamma, tangential, load, sol.force_pressure, self.rho, self.h)
-        )
+        return stations, sol.gamma, sol.lagged_tangential(self.panels), load, sol.force_pressure
 
     # -- the shed sheet's history and the wake's lattice view ----------------------------------------
     def bound_circulation_at(self, lam: np.ndarray, lam_now: float) -> tuple[np.ndarray, np.ndarray]:
