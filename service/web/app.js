@@ -810,16 +810,19 @@ async function timeseriesPlot(job, into) {
     h("figcaption", {}, `Speed and forces, one point per solver step (${t.length} steps).`)));
 }
 
-async function figuresSection(job, into) {
-  const { names, urls } = await apiJson(`/v1/jobs/${encodeURIComponent(job.id)}/figures`);
+// The job's figures into ``into``, and its wake's animation (where it has one: a job submitted with
+// "animate") as a section appended to ``main``; one request for the listing of both.
+async function figuresSection(job, into, main) {
+  const { names, urls, animation } = await apiJson(`/v1/jobs/${encodeURIComponent(job.id)}/figures`);
+  if (animation) main.append(animationSection(job, animation));
   if (!names.length) {
     into.replaceChildren(h("p", { class: "muted" }, "No figures."));
     return;
   }
-  const figures = names.map((name) => {
+  const figures = names.map((name, i) => {
     const img = h("img", { alt: `figure ${name} of job ${job.id}`, class: "figure", "data-name": name });
-    const link = h("a", { href: urls[names.indexOf(name)], target: "_blank", rel: "noopener" }, img);
-    blobUrl(urls[names.indexOf(name)]).then((url) => {
+    const link = h("a", { href: urls[i], target: "_blank", rel: "noopener" }, img);
+    blobUrl(urls[i]).then((url) => {
       img.src = url;
       link.href = url;
     }).catch((error) => img.replaceWith(h("span", { class: "error" }, String(error))));
@@ -828,15 +831,13 @@ async function figuresSection(job, into) {
   into.replaceChildren(h("div", { class: "figures" }, figures));
 }
 
-// The wake's animation, where the job has one (submitted with "animate"): a section after the figures.
-async function animationSection(job, main) {
-  const { animation: path } = await apiJson(`/v1/jobs/${encodeURIComponent(job.id)}/figures`);
-  if (!path) return;
+// The section of the wake's animation at ``path``.
+function animationSection(job, path) {
   const img = h("img", { alt: `the wake of job ${job.id} in motion, over its speed trace`, class: "figure", id: "animation" });
   blobUrl(path).then((url) => (img.src = url));
-  main.append(h("section", { class: "card", "aria-labelledby": "anim-title" },
+  return h("section", { class: "card", "aria-labelledby": "anim-title" },
     h("h2", { id: "anim-title" }, "Wake in motion"), h("figure", {}, img,
-      h("figcaption", {}, "Body and wake vortices (coloured by circulation) in a window that follows the swimmer; 4 frames per beat period."))));
+      h("figcaption", {}, "Body and wake vortices (coloured by circulation) in a window that follows the swimmer; 4 frames per beat period.")));
 }
 
 function jobHeader(job) {
@@ -892,8 +893,7 @@ async function jobPage(main, jobId) {
         h("section", { class: "card", "aria-labelledby": "fig-title" }, h("h2", { id: "fig-title" }, "Figures"), figures),
       );
       timeseriesPlot(job, plot);
-      figuresSection(job, figures).catch((e) => figures.replaceChildren(h("p", { class: "error" }, String(e))));
-      animationSection(job, main).catch(() => {});
+      figuresSection(job, figures, main).catch((e) => figures.replaceChildren(h("p", { class: "error" }, String(e))));
     } else {
       const figures = h("div", {}, h("p", { class: "muted" }, "Loading figures…"));
       const csv = URL.createObjectURL(new Blob([casesCsv(job.result.cases)], { type: "text/csv" }));
@@ -903,7 +903,7 @@ async function jobPage(main, jobId) {
         h("section", { class: "card", "aria-labelledby": "fig-title" }, h("h2", { id: "fig-title" }, "Figures"), figures),
         h("section", { class: "card", "aria-labelledby": "cases-title" }, h("h2", { id: "cases-title" }, "Cases"), h("div", { class: "scroll" }, casesTable(job.result.cases))),
       );
-      figuresSection(job, figures).catch((e) => figures.replaceChildren(h("p", { class: "error" }, String(e))));
+      figuresSection(job, figures, main).catch((e) => figures.replaceChildren(h("p", { class: "error" }, String(e))));
     }
     parts.splice(3, 0, h("p", { class: "downloads" }, "Download: ", links.flatMap((a, i) => (i ? [" · ", a] : [a]))));
   }
