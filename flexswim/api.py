@@ -135,10 +135,7 @@ class Result(CaseResult):
         recorder = self._recorder
         if recorder is None:
             raise ValueError("no wake frames were kept: run simulate(..., frames_per_period=4) to animate")
-        rec = sim.records()
-        write_animation(
-            recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
-        )
+        write_animation(recorder, path, sim)
         return Path(path)
 
     def plot(self, path: str | Path | None = None, fmt: str | None = None) -> Any:

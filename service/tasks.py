@@ -147,13 +147,10 @@ def _animation(recorder: Any, sim: Any, job_id: str) -> bytes | None:
 
     from flexswim.fmu.studies.animation import write_animation
 
-    rec = sim.records()
     try:
         with tempfile.TemporaryDirectory(prefix="flexswim-animation-") as tmp:
             path = Path(tmp) / "wake.gif"
-            write_animation(
-                recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
-            )
+            write_animation(recorder, path, sim)
             return path.read_bytes()
     except Exception:  # noqa: BLE001 - an animation that cannot be made leaves the result intact
         log.exception("job %s: animation", job_id)

@@ -235,10 +235,7 @@ def _write_output(option: str, path, result: CaseResult, spec, plot_fmt, recorde
     if option == "--animate":
         from flexswim.fmu.studies.animation import write_animation
 
-        rec = sim.records()
-        n = write_animation(
-            recorder, path, rec["t"], rec["U"], 1.0 / sim.spec.gait.frequency, sim.spec.body.length
-        )
+        n = write_animation(recorder, path, sim)
         print(f"flexswim: wrote {path} ({n} frames)", file=sys.stderr)
         return
     from flexswim.fmu.studies import timeseries

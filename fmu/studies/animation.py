@@ -85,11 +85,9 @@ class WakeRecorder:
         )
 
 
-def write_animation(
-    recorder: WakeRecorder, path: str | Path, t: np.ndarray, U: np.ndarray, period: float, length: float
-) -> int:
-    """Write the recorder's frames to ``path`` (.gif or .mp4) over the speed trace (t [s], U [m/s]);
-    the number of frames written. ValueError if there is none."""
+def write_animation(recorder: WakeRecorder, path: str | Path, sim: Any) -> int:
+    """Write the recorder's frames of the Simulation ``sim`` to ``path`` (.gif or .mp4), over its
+    speed trace; the number of frames written. ValueError if there is none."""
     from matplotlib import animation
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -98,6 +96,8 @@ def write_animation(
     frames = recorder.frames
     if not frames:
         raise ValueError("no frames: the run was stopped before its first frame")
+    rec = sim.records()
+    t, U, period, length = rec["t"], rec["U"], sim.spec.period, sim.spec.body.length
     lim = max((float(np.abs(f.gamma).max()) for f in frames if f.gamma.size), default=1.0) or 1.0
     fig = Figure(figsize=(8, 4.4), dpi=90, layout="constrained")
     FigureCanvasAgg(fig)
