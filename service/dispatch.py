@@ -1,17 +1,32 @@
 """Handing cases to Dask: the jobs this runner has claimed wait for the dispatcher thread, which
-submits all that have gathered (up to DISPATCH_BATCH) in one Client.map, off the request path (one
-scheduler update for many tasks). A case that cannot be handed over (the scheduler away) is marked
-lost: the watchdog hands it over again once the scheduler is back."""
+submits all that have gathered (up to DISPATCH_BATCH) off the request path, in as few Client.map
+calls as it can (one scheduler update for many tasks). A case that cannot be handed over (the
+scheduler away) is marked lost: the watchdog hands it over again once the scheduler is back.
+
+The costliest cases go first, as in the local sweep runner (fmu/studies/cost.py), so that one slow
+case of a sweep does not finish it alone with every other worker idle: the calls of a batch are
+ordered by each case's estimated cost, costliest first, and handed over at a Dask priority that
+follows the cost, so that the scheduler also runs them before the cheaper tasks of earlier batches
+that are still waiting. Client.map gives all its tasks one priority, so the costs are grouped into
+levels, one per factor of two (:func:`cost_level`; the linear method's cost is 0, level 0, as is a
+case whose cost cannot be estimated) and each level is one Client.map, the costliest first: a batch
+whose cases are all of one level (single-case jobs of one kind of spec, as the service's throughput
+relies on) is still one Client.map."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
+import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
+
+from flexswim.fmu.model.schema import Spec
+from flexswim.fmu.studies.cost import estimated_cost
 
 from .running import RunnerState, Running
 
@@ -23,6 +38,8 @@ DISPATCH_BATCH = 256  # jobs handed to Dask in one Client.map at most
 Batch = list[tuple[str, Running]]
 # Told of each future made, once it is recorded: (job id, case, future).
 OnFuture = Callable[[str, int, Any], None]
+# One case to hand over: (job id, its Running, the case).
+Call = tuple[str, Running, int]
 
 
 class Dispatcher:
@@ -78,11 +95,12 @@ class Dispatcher:
 
     def dispatch(self, batch: Batch) -> None:
         """Submit every case of the jobs in ``batch`` that are still this runner's (a job cancelled
-        or let go while it waited is skipped) with one Client.map. If the scheduler cannot be
-        reached, the cases are marked lost: the watchdog submits them once it is back."""
+        or let go while it waited is skipped), the costliest first: one Client.map per cost level,
+        at that level's priority (module docstring). If the scheduler cannot be reached, the cases
+        not handed over yet are marked lost: the watchdog submits them once it is back."""
         jobs = self.state.jobs
         with self.state.lock:
-            calls = [
+            calls: list[Call] = [
                 (job_id, state, i)
                 for job_id, state in batch
                 if jobs.get(job_id) is state
@@ -91,7 +109,18 @@ class Dispatcher:
             ]
         if not calls:
             return
+        # Costliest first (a sort is stable: ties keep the job and case order); a job's cases, read
+        # without the lock, do not change.
+        costed = sorted(((case_cost(call[1].cases[call[2]]), call) for call in calls), key=lambda c: -c[0])
         stamp = time.time_ns()
+        for level, group in itertools.groupby(costed, key=lambda c: cost_level(c[0])):
+            if not self._submit([call for _, call in group], level, stamp):
+                self.mark_lost(batch)
+                return
+
+    def _submit(self, calls: list[Call], priority: int, stamp: int) -> bool:
+        """Hand ``calls`` over in one Client.map at ``priority``, record their futures and tell
+        on_future of each; False if the scheduler cannot be reached (nothing recorded)."""
         try:
             client = self.state.client
             if client is None:
@@ -105,16 +134,36 @@ class Dispatcher:
                 [self.time_limit] * len(calls),
                 key=[f"flexswim-{job_id}-{i}-{stamp}" for job_id, _, i in calls],
                 pure=False,
+                priority=priority,
             )
         except Exception:  # noqa: BLE001 - disconnected: the watchdog submits them once connected
-            log.warning("%d job(s): the scheduler cannot be reached; submitting once it is back", len(batch))
-            self.mark_lost(batch)
-            return
+            jobs = len({job_id for job_id, _, _ in calls})
+            log.warning("%d job(s): the scheduler cannot be reached; submitting once it is back", jobs)
+            return False
         with self.state.lock:
             for (_, state, i), fut in zip(calls, futures, strict=True):
                 state.futures[i] = fut
         for (job_id, _, i), fut in zip(calls, futures, strict=True):
             self.on_future(job_id, i, fut)
+        return True
+
+
+def case_cost(case: dict[str, Any]) -> float:
+    """The estimated cost of one case (fmu/studies/cost.py) from its spec; 0 where it cannot be
+    estimated (a spec that does not parse, a cost that is not a finite positive number): such a case
+    is not kept from being handed over, it only goes last."""
+    try:
+        value = estimated_cost(Spec.model_validate(case["spec"]))
+    except Exception:  # noqa: BLE001 - an estimate only orders the cases
+        log.debug("no cost estimate for a case; dispatched at level 0", exc_info=True)
+        return 0.0
+    return value if math.isfinite(value) and value > 0 else 0.0
+
+
+def cost_level(cost: float) -> int:
+    """The Dask priority of a case of cost ``cost``: one level per factor of two, 0 for a cost
+    below 2 (the linear method's 0 included), the costliest highest."""
+    return int(math.log2(cost)) if cost >= 2 else 0
 
 
 def _figures(state: Running, case: int) -> bool | str:

@@ -21,8 +21,11 @@ def estimated_cost(spec: Spec) -> float:
     num = spec.numerics
     if num.method == "linear":
         return 0.0
-    periods = wake_periods(spec)
-    periods = num.max_periods if periods is None else min(max(periods, MIN_PERIODS), num.max_periods)
+    if num.max_periods <= MIN_PERIODS:  # the wake's periods cannot change it: no linear theory (ms)
+        periods: float = num.max_periods
+    else:
+        wake = wake_periods(spec)
+        periods = num.max_periods if wake is None else min(max(wake, MIN_PERIODS), num.max_periods)
     steps = periods * num.steps_per_period
     return steps * num.panels**2 + steps**3 / 3.0
 

@@ -12,7 +12,7 @@ import httpx
 import pytest
 from flexswim.service.store import JobStore
 from support.runners import AMPLITUDES, close, flush, linear_sweep, make_runner, new_job, real_result
-from support.server import ENDLESS, _free_port, _start, _stop, _wait, _wait_healthy
+from support.server import ENDLESS, _wait, serving
 
 
 def test_cancelling_a_sweep_keeps_the_finished_cases_fitted_with_their_figures(tmp_path):
@@ -141,25 +141,20 @@ def test_listings_show_converged_of_simulations(tmp_path):
 
 @pytest.mark.slow
 def test_cancelling_a_sweep_on_a_server_returns_its_finished_cases(tmp_path):
-    port = _free_port()
-    proc = _start(tmp_path / "jobs.sqlite3", port)
-    try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
-            _wait_healthy(http, proc)
-            # One worker, cases in order: three linear ones (milliseconds), then one that never ends.
-            cases = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in AMPLITUDES[:3]]
-            cases.append({"gait": {"amplitude": 0.12}, "numerics": ENDLESS})
-            job = http.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
-            _wait_for_progress(http, job["id"], 0.75)  # the three linear cases are back
-            r = http.post(f"/v1/jobs/{job['id']}/cancel")
-            assert r.status_code == 200
-            done = _wait(http, job["id"])
-            assert done["status"] == "cancelled"
-            res = done["result"]
-            assert [c["case"] for c in res["cases"]] == [0, 1, 2] and res["fit"]["p"]["n"] == 3
-            assert res["partial"] == {"cases_done": 3, "cases_total": 4}
-    finally:
-        _stop(proc)
+    # Two workers: the case that never ends goes first (the costliest: service/dispatch.py) and holds
+    # one; the three linear ones (milliseconds) come back from the other.
+    with serving(tmp_path / "jobs.sqlite3", workers=2) as (http, _):
+        cases = [{"gait": {"amplitude": a}, "numerics": {"method": "linear"}} for a in AMPLITUDES[:3]]
+        cases.append({"gait": {"amplitude": 0.12}, "numerics": ENDLESS})
+        job = http.post("/v1/jobs", json={"kind": "sweep", "cases": cases}).json()
+        _wait_for_progress(http, job["id"], 0.75)  # the three linear cases are back
+        r = http.post(f"/v1/jobs/{job['id']}/cancel")
+        assert r.status_code == 200
+        done = _wait(http, job["id"])
+        assert done["status"] == "cancelled"
+        res = done["result"]
+        assert [c["case"] for c in res["cases"]] == [0, 1, 2] and res["fit"]["p"]["n"] == 3
+        assert res["partial"] == {"cases_done": 3, "cases_total": 4}
 
 
 def _wait_for_progress(http: httpx.Client, job_id: str, at_least: float, timeout: float = 60.0) -> None:
