@@ -27,10 +27,12 @@ lint: $(STAMP)
 	$(BIN)/mypy -p flexswim.fmu.model -p flexswim.service
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt -e ".[bench]"
 	$(BIN)/python bench/run.py --out docs/BENCHMARKS.md
 	$(BIN)/python bench/fmu_steps.py --update docs/BENCHMARKS.md
 	$(BIN)/python bench/lattice_study.py --update docs/BENCHMARKS.md
 	$(BIN)/python bench/fastmath_cost.py --update docs/BENCHMARKS.md
+	$(BIN)/python bench/fast_wake.py --update docs/BENCHMARKS.md
 
 # The paper's three studies with the default model, with the paper's own scheme (without and with
 # the leading-edge suction) and with linear theory, then the comparison in docs/REPRODUCTION.md (cases are cached under results/*/cache).
