@@ -2,7 +2,8 @@
 study.
 
 Presets: ``vortex-drag`` (no parasitic drag, A* in [0.01, 0.3], Sw in [1e2, 1e8] through the
-viscosity), ``pressure-drag`` (C_P in [0.001, 0.1], alpha = 0, M = 100 kg/m, L = 1 m, f = 1 Hz),
+viscosity), ``pressure-drag`` (C_P in [0.001, 0.1], alpha = 0, M = 100 kg/m, L = 1 m, f = 1 Hz, wake cutoff 5 L:
+see PRESSURE_DRAG_WAKE_CUTOFF),
 ``skin-friction`` (C_P = 0, alpha in {1, 2, 4, 8, 16}, A* in {0.025, 0.2}, Sw in [1e1, 1e4] through the
 frequency, M = 0.08 kg/m, L = 0.08 m, tolerance 5e-3, wake cutoff 2.5 L: see
 SKIN_FRICTION_WAKE_CUTOFF) and ``paper`` (all three). ``quick`` shrinks each
@@ -36,6 +37,16 @@ SKIN_FRICTION_TOLERANCE = 5e-3
 # the study's 0.5 % tolerance of each other (3 s against 46 s); A* = 0.2, alpha = 1, Sw = 1e4: 0.25048
 # against 0.25049 at 2.5 and 10 L. So the skin-friction study freezes its wake at 2.5 L.
 SKIN_FRICTION_WAKE_CUTOFF = 2.5
+# The pressure-drag study's slowest swimmers (A* = 0.02-0.04, C_P >= 0.01: U ~ 0.06 f L) spend most of
+# their time letting the wake reach the cutoff: 10 L takes ~170 periods, with a free vortex shed per step
+# (6000 at the freeze) and a direct wake sum growing as their square. St of its four slowest cases at
+# cutoffs 2.5 / 5 / 10 L (2026-12-24, one core; docs/BENCHMARKS.md, "Slow swimmers"), default model:
+# A* = 0.02, C_P = 0.1: 0.43218 / 0.42452 / 0.42498; C_P = 0.03: 0.21616 / 0.21618 / 0.21619; C_P = 0.01:
+# 0.12262 / 0.12263 / 0.12263; A* = 0.04, C_P = 0.1: 0.37671 / 0.37666 / 0.37653. Paper scheme: 0.34242 /
+# 0.34252 / 0.34226; 0.18843 / 0.18837 / 0.18837; 0.10975 / 0.10975 / 0.10974; 0.33218 / 0.33242 / 0.33242.
+# At 5 L every one is within 0.11 % of 10 L (the study's tolerance is 0.1 %), 2.5 L is off by 1.7 % once;
+# the eight runs take 83 s at 5 L against 227 s at 10 L. So the pressure-drag study freezes at 5 L.
+PRESSURE_DRAG_WAKE_CUTOFF = 5.0
 # Quick runs: coarse numerics, loose tolerance. Same physics, so the numbers are indicative only.
 _QUICK_NUMERICS = {"panels": 10, "steps_per_period": 20, "max_periods": 60, "tolerance": 1e-2}
 
@@ -83,7 +94,7 @@ def preset_cases(name: str, quick: bool = False) -> list[tuple[str, Spec]]:
         cps = [0.003, 0.03] if quick else [0.001, 0.003, 0.01, 0.03, 0.1]
         a_stars = [0.05, 0.08, 0.2] if quick else [0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.25, 0.3]
         for cp, a in itertools.product(cps, a_stars):
-            cases.append(_spec(name, a, quick, cp=cp))
+            cases.append(_spec(name, a, quick, cp=cp, wake_cutoff=PRESSURE_DRAG_WAKE_CUTOFF))
     else:  # skin-friction: laminar setup, Sw through the frequency
         L, nu = 0.08, 1e-6
         alphas = [1.0, 16.0] if quick else [1.0, 2.0, 4.0, 8.0, 16.0]
