@@ -30,7 +30,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, before any library starts its threads
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -68,13 +70,14 @@ def _points(wake, n: int, seed: int = 0):
     return (x[k] + 0.003 * rng.standard_normal(n), y[k] + 0.003 * rng.standard_normal(n), g[k] * x.size / n)
 
 
-def _median(fn, n: int) -> float:
-    fn()
-    reps = 3 if n >= 20000 else 7
+def _median(fn, *args) -> float:
+    """Median wall time of fn(*args) after a first call (3 runs from 20000 vortices, else 7)."""
+    fn(*args)
+    reps = 3 if args[0].size >= 20000 else 7
     times = []
     for _ in range(reps):
         t = time.perf_counter()
-        fn()
+        fn(*args)
         times.append(time.perf_counter() - t)
     return statistics.median(times)
 
@@ -111,12 +114,11 @@ def make() -> list[str]:
         have_fmm = True
     except ImportError:
         have_fmm = False
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     wake = _wake()
     rows = []
     for n in SIZES:
         x, y, g = _points(wake, n)
-        t_dir = _median(lambda: _direct(x, y, g, CORE**2), n)
+        t_dir = _median(_direct, x, y, g, CORE**2)
         exact = _direct(x, y, g, 1e-300)
         krasny = _direct(x, y, g, CORE**2)
         row = [f"{n}", f"{t_dir * 1e3:.2f} ms", f"{n * n / t_dir:.3g}", f"{_rel(exact, krasny):.2e}"]
@@ -124,7 +126,7 @@ def make() -> list[str]:
             if not have_fmm:
                 row += ["-", "-", "-"]
                 continue
-            t = _median(lambda: _fmm(x, y, g, iprec), n)  # noqa: B023 - called at once
+            t = _median(_fmm, x, y, g, iprec)
             err = _rel(_fmm(x, y, g, iprec), exact)
             row += [f"{t * 1e3:.2f} ms", f"{err:.1e}", f"{t_dir / t:.2f}"]
         rows.append(row)
@@ -134,9 +136,10 @@ def make() -> list[str]:
         HEADING,
         "",
         f"`python bench/fast_wake.py --update docs/BENCHMARKS.md`, {dt.date.today()}, commit {git_commit()}, "
-        f"{cpu_model()}, one core (OMP_NUM_THREADS=1). The wake of the slowest paper case (A* = 0.02, C_P = 0.1, "
-        f"paper scheme) after {PERIODS} periods ({vortices} free vortices), subsampled or split (module "
-        "docstring). Direct: the model's sum (Krasny core 0.02 L), median; FMM: pyfmmlib's lfmm2dparttarg "
+        f"{cpu_model()}, one core (OMP_NUM_THREADS=1). The wake of the slowest paper case (A* = 0.02, "
+        f"C_P = 0.1, paper scheme) after {PERIODS} periods ({vortices} free vortices), subsampled or split "
+        "(module docstring). Direct: the model's sum (Krasny core 0.02 L), median; FMM: pyfmmlib's "
+        "lfmm2dparttarg "
         "(exact point-vortex kernel), median, its relative L2 error against the exact-kernel direct sum, and "
         "the direct sum's time over the FMM's.",
         "",
