@@ -49,20 +49,26 @@ def _drag(case: dict) -> tuple[float, float]:
 
 
 def _table(cases: list[dict], study: str) -> dict:
-    """Columns St, Re, Sw, A_star, U, cp, alpha of the usable cases of one study, and ``note``: how
-    many of its cases are left out (not converged, or without a Strouhal number), said on its figures."""
+    """Columns St, Re, Sw, A_star, U, cp, alpha of the usable cases of one study; ``unconverged``: the
+    same columns of its cases that did not converge but have a Strouhal number (the mean of their last
+    periods; drawn hollow where a figure shows them, never fitted); and ``note``: how many of its cases
+    are left out of the figures (not converged, or without a Strouhal number)."""
     mine = [c for c in cases if study_of(c) == study]
-    rows = [
-        c for c in mine if c.get("converged") and c.get("St") is not None and math.isfinite(_num(c["St"]))
-    ]
+    has_st = [c for c in mine if c.get("St") is not None and math.isfinite(_num(c["St"]))]
+    rows = [c for c in has_st if c.get("converged")]
     left = len(mine) - len(rows)
     note = f"{left} of the study's {len(mine)} cases not shown: not converged or without St" if left else ""
+    unconverged = _columns([c for c in has_st if not c.get("converged")])
+    return _columns(rows) | {"note": note, "unconverged": unconverged, "n_cases": len(mine)}
+
+
+def _columns(rows: list[dict]) -> dict:
     cols = {
         key: np.array([_num(c.get(key)) for c in rows], float) for key in ("St", "Re", "Sw", "A_star", "U")
     }
     drag = np.array([_drag(c) for c in rows], float).reshape(-1, 2)
     cols["cp"], cols["alpha"] = drag[:, 0], drag[:, 1]
-    return cols | {"note": note}
+    return cols
 
 
 def study_tables(cases: list[dict]) -> dict[str, dict]:
@@ -376,34 +382,69 @@ def _re_vs_sw(d: dict, fit: dict, out_dir: Path) -> Path | None:
     return _save(fig, out_dir, "re_vs_sw.png", legend=False, note=d["note"])
 
 
-def _collapse(d: dict, fit: dict, out_dir: Path) -> Path | None:
-    """Skin friction: St / A* against sqrt(4/3) alpha^(1/2) Re^(-1/4) / A* (log-log), per alpha; in the
-    friction-dominated limit the data collapse on St / A* = sqrt(k3) x (drawn when k3 is known)."""
+def _collapse_xy(d: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x, St / A*, A*, alpha) of a study table's usable rows, x = sqrt(4/3) alpha^(1/2) Re^(-1/4) / A*."""
     st, re, a, alpha = d["St"], d["Re"], d["A_star"], d["alpha"]
     m = _finite(st, re, a, alpha) & (re > 0) & (a > 0) & (alpha > 0) & (st > 0)
-    if not m.any():
-        return None
     st, re, a, alpha = st[m], re[m], a[m], alpha[m]
-    x = math.sqrt(4 / 3) * np.sqrt(alpha) * re**-0.25 / a
-    y = st / a
+    return math.sqrt(4 / 3) * np.sqrt(alpha) * re**-0.25 / a, st / a, a, alpha
+
+
+def master_curve(x, k1: float, k2: float, k3: float):
+    """Eq. 11 on the collapse's axes: St^2 = k2 A*^2 + k1 St A* + k3 (4/3) alpha / sqrt(Re) divided by
+    A*^2 is y^2 = k2 + k1 y + k3 x^2 for y = St / A*, x = sqrt(4/3) alpha^(1/2) Re^(-1/4) / A*, so
+    y = (k1 + sqrt(k1^2 + 4 k2 + 4 k3 x^2)) / 2: one curve for every A* and alpha (g left out), from
+    p = (k1 + sqrt(k1^2 + 4 k2)) / 2 at x = 0 to the friction limit sqrt(k3) x."""
+    x = np.asarray(x, float)
+    return 0.5 * (k1 + np.sqrt(k1 * k1 + 4 * k2 + 4 * k3 * x * x))
+
+
+def _collapse(d: dict, fit: dict, out_dir: Path) -> Path | None:
+    """Skin friction: St / A* against x = sqrt(4/3) alpha^(1/2) Re^(-1/4) / A* (log-log), colour per
+    alpha, marker per A*, the cases that did not converge hollow (the mean of their last periods). Eq.
+    11 (:func:`master_curve`) with the fitted k1, k2 and k3 of every case (``k3_all_cases``), and its
+    friction-dominated limit St / A* = sqrt(k3) x with the paper's k3 fit."""
+    x, y, a, alpha = _collapse_xy(d)
+    xu, yu, au, alphau = _collapse_xy(d["unconverged"])
+    if not x.size and not xu.size:
+        return None
     fig, ax = _axes(
         "Skin friction: collapse", r"$\sqrt{4/3}\;\alpha^{1/2}\,\mathrm{Re}^{-1/4}\,/\,A^*$", "St / A*"
     )
-    for al, g in _groups(np.round(alpha, 6)):
-        ax.plot(x[g], y[g], "o", ms=5, label=f"α = {al:g}")
+    alphas = np.unique(np.round(np.concatenate((alpha, alphau)), 6))
+    amps = np.unique(np.round(np.concatenate((a, au)), 6))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, al in enumerate(alphas):
+        c = colours[i % len(colours)]
+        for j, am in enumerate(amps):
+            mk = MARKERS[j % len(MARKERS)]
+            g = (np.round(alpha, 6) == al) & (np.round(a, 6) == am)
+            ax.plot(x[g], y[g], mk, color=c, ms=5, ls="none")
+            gu = (np.round(alphau, 6) == al) & (np.round(au, 6) == am)
+            ax.plot(xu[gu], yu[gu], mk, color=c, mfc="none", ms=5, ls="none")
+        ax.plot([], [], "o", color=c, ls="none", label=f"α = {al:g}")
+    for j, am in enumerate(amps):
+        ax.plot([], [], MARKERS[j % len(MARKERS)], color="0.4", ls="none", label=f"A* = {am:g}")
+    if xu.size:
+        ax.plot([], [], "o", color="0.4", mfc="none", ls="none", label="not converged")
+    every = np.concatenate((x, xu))
+    xs = np.geomspace(float(every.min()), float(every.max()), 80) if every.max() > every.min() else every[:1]
+    k1, k2 = _value(fit, "k1"), _value(fit, "k2")
+    k3_all = _value(fit, "k3_all_cases")
+    if k1 is not None and k2 is not None and k3_all is not None and k3_all > 0:
+        label = f"Eq. 11, {_pm(fit, 'k3_all_cases', 'k3')} (all)"
+        ax.plot(xs, master_curve(xs, k1, k2, k3_all), "k-", lw=1.0, label=label)
     k3 = _value(fit, "k3")
     if k3 is not None and k3 > 0:
-        xs = np.geomspace(float(x.min()), float(x.max()), 50) if x.max() > x.min() else x[:1]
-        ax.plot(
-            xs,
-            math.sqrt(k3) * xs,
-            "k--",
-            lw=1.0,
-            label=f"friction limit St/A* = √k3 x, {_pm(fit, 'k3', 'k3')}",
-        )
+        ax.plot(xs, math.sqrt(k3) * xs, "k--", lw=1.0, label=f"limit √k3 x, {_pm(fit, 'k3', 'k3')}")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    return _save(fig, out_dir, "collapse.png", note=d["note"])
+    n, hollow, without = d["n_cases"], int(xu.size), d["n_cases"] - int(x.size) - int(xu.size)
+    ax.legend(fontsize="small", loc="upper left", ncols=2)  # the data run from lower left to upper right
+    parts = [f"{hollow} of the study's {n} cases did not converge: hollow, not fitted"] if hollow else []
+    if without:
+        parts.append(f"{without} without a finite St and Re not shown")
+    return _save(fig, out_dir, "collapse.png", legend=False, note="; ".join(parts))
 
 
 def sweep_figures(cases: list[dict], fit: dict, out_dir: str | Path) -> list[Path]:

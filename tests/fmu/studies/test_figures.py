@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from flexswim.fmu.studies.figures import sweep_figures
 from flexswim.fmu.studies.fits import st_pressure_prediction
 
@@ -196,3 +197,39 @@ def test_the_figures_mark_what_they_leave_out_and_interpolate_only_a_grid(monkey
     # Sw over six decades: every tick in one style, 10^k.
     _, _, ticks = seen["st_vs_sw.png"]
     assert ticks and all(t.startswith("$10^{") for t in ticks), ticks
+
+
+def test_the_master_curve_is_eq_11_on_the_collapse_axes():
+    """figures.master_curve is Eq. 11 divided by A*^2: it equals fits.st_friction_prediction / A* for
+    any A* and alpha (the same closed form), starts at p where k1 = p - k2 / p, and tends to the
+    friction limit sqrt(k3) x."""
+    from flexswim.fmu.studies.figures import master_curve
+    from flexswim.fmu.studies.fits import st_friction_prediction
+
+    k1, k2, k3 = P - K2 / P, K2, 0.9
+    for a, alpha, re in ((0.025, 1.0, 30.0), (0.2, 16.0, 3000.0), (0.1, 4.0, 1e5)):
+        x = math.sqrt(4 / 3) * math.sqrt(alpha) * re**-0.25 / a
+        st = float(st_friction_prediction(a, alpha, re, k1, k2, k3))
+        assert float(master_curve(x, k1, k2, k3)) == pytest.approx(st / a, rel=1e-12)
+    assert float(master_curve(0.0, k1, k2, k3)) == pytest.approx(P, rel=1e-12)
+    assert float(master_curve(1e6, k1, k2, k3)) == pytest.approx(math.sqrt(k3) * 1e6, rel=1e-6)
+
+
+def test_the_collapse_draws_unconverged_cases_hollow_and_the_master_curve(monkeypatch, tmp_path):
+    seen = _drawn(monkeypatch)
+    cases = [c for c in synthetic_cases() if c["study"] == "skin-friction"]
+    cases[0]["converged"], cases[0]["failure"] = False, "stationary but noisy"
+    cases.append(case("skin-friction", 0.025, None, 1e4, alpha=1.0, converged=False))  # no St: not drawn
+    fit = FIT | {"k3": estimate(1.0, 0.01, 9), "k3_all_cases": estimate(1.02, 0.01, 9)}
+    sweep_figures(cases, fit, tmp_path)
+    fig, note, _ = seen["collapse.png"]
+    assert note == (
+        "1 of the study's 11 cases did not converge: hollow, not fitted; "
+        "1 without a finite St and Re not shown"
+    )
+    ax = fig.axes[0]
+    hollow = [ln for ln in ax.lines if ln.get_xdata().size and ln.get_markerfacecolor() == "none"]
+    assert [ln.get_xdata().size for ln in hollow] == [1]
+    labels = ax.get_legend_handles_labels()[1]
+    assert "Eq. 11, k3 = 1.020 ± 0.010 (all)" in labels and "limit √k3 x, k3 = 1.000 ± 0.010" in labels
+    assert {"A* = 0.025", "A* = 0.2", "not converged"} <= set(labels)
