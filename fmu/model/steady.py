@@ -128,6 +128,12 @@ def run(
         raised inside the numerics).
     observe: called with the Simulation after every solver step (a wake recorder for an animation:
         flexswim.fmu.studies.animation.WakeRecorder).
+
+    A run that breaks down numerically (a non-finite flow solution, a coupling of flow and Newton's
+    law that does not converge) is run again once from its start with REFINE_FACTOR times the steps
+    per period (see BREAKDOWNS below). The result then carries the extra field ``refinement``, which
+    says so: the finer run's result (its ``spec`` has the finer step) unless that one breaks down too,
+    else the first run's, with both failures.
     """
     t_wall = time.perf_counter()
     if spec.numerics.method == "linear":
@@ -142,6 +148,82 @@ def run(
         return result
     if accelerate and initial_speed is None and spec.motion.type == "free":
         initial_speed = _predicted_speed(spec)
+    attempt = (accelerate, initial_speed, keep_simulation, stop, observe)
+    told = _Monotone(progress)
+    result = _run_once(spec, told.first if progress is not None else None, *attempt)
+    finer = _refined(spec, result)
+    if finer is not None:
+        first = result
+        told.label = f"again at steps_per_period = {finer.numerics.steps_per_period}: "
+        result = _run_once(finer, told.again if progress is not None else None, *attempt)
+        note = f"{first.failure}; run again at steps_per_period = {finer.numerics.steps_per_period}"
+        if _breakdown(result):  # both broke down: the requested numerics' result, with the retry's failure
+            result, note = first, f"{note}, which failed too: {result.failure}"
+        result = result.model_copy(update={"refinement": note})
+    result.wall_time = time.perf_counter() - t_wall
+    return result
+
+
+class _Monotone:
+    """The progress of a run and of its refined repetition as one monotone fraction: the repetition's
+    fraction counts from where the first attempt stopped (to 0.99 at most)."""
+
+    def __init__(self, progress: Progress | None):
+        self.progress, self.last, self.label = progress, 0.0, ""
+
+    def first(self, fraction: float, message: str) -> None:
+        assert self.progress is not None
+        self.last = fraction
+        self.progress(fraction, message)
+
+    def again(self, fraction: float, message: str) -> None:
+        assert self.progress is not None
+        self.progress(min(0.99, self.last + (1.0 - self.last) * fraction), self.label + message)
+
+
+# A run that breaks down numerically is run again once with REFINE_FACTOR times its steps per period.
+# Measured (skin-friction preset, default model, A* = 0.2, Sw = 10-100, U ~ 0.03 f L, M / (rho L^2) =
+# 0.0125): at T/40 three cases grew a step-to-step oscillation of the speed until the flow solution was
+# non-finite; at T/80 all three converge (St 6.509, 2.654, 3.091), within 0.03-0.4 % of T/160 where
+# that finishes. A coupling that does not converge is the other breakdown (A* = 0.025, Sw = 10-100:
+# the wake's vortices at the slow body); T/80 did not cure the one measured, so such a case is tried
+# once and reported with both failures.
+REFINE_FACTOR = 2
+BREAKDOWNS = ("non-finite", "did not converge")
+
+
+def _refined(spec: Spec, result: CaseResult) -> Spec | None:
+    """The spec to run again after a numerical breakdown (module constants), or None: no failure, an
+    interruption, another kind of failure, or no finer step allowed (the schema's bound)."""
+    if not _breakdown(result):
+        return None
+    data = spec.model_dump(mode="json")
+    data["numerics"]["steps_per_period"] = REFINE_FACTOR * spec.numerics.steps_per_period
+    try:
+        return Spec.model_validate(data)
+    except ValueError:  # past the schema's bound on steps_per_period
+        return None
+
+
+def _breakdown(result: CaseResult) -> bool:
+    """Whether a run ended in a numerical breakdown (BREAKDOWNS; an interruption is none)."""
+    failure = result.failure
+    if failure is None or getattr(result, "interrupted", False):
+        return False
+    return any(b in failure for b in BREAKDOWNS)
+
+
+def _run_once(
+    spec: Spec,
+    progress: Progress | None,
+    accelerate: bool,
+    initial_speed: float | None,
+    keep_simulation: bool,
+    stop: Callable[[], bool] | None,
+    observe: Callable[[Simulation], None] | None,
+) -> CaseResult:
+    """One run of ``spec`` from its start to steady state (or failure, or max_periods)."""
+    t_wall = time.perf_counter()
     from .simulation import Simulation
 
     sim = Simulation(spec, initial_speed=initial_speed)

@@ -34,7 +34,9 @@ def cases():
     for study, a, cp in PICKED:
         (case,) = [c for c in allc if c[0] == study and c[1].gait.amplitude == a and c[1].drag.cp == cp]
         out.append(case)
-    return out
+    # Recorded when every study froze its wake at 10 L; the pressure-drag preset freezes at 5 L since
+    # (presets.PRESSURE_DRAG_WAKE_CUTOFF): its cases run here at the cutoff they were recorded with.
+    return presets.merge_spec(out, {"numerics": {"wake_cutoff": 10.0}})
 
 
 def compute() -> dict:
