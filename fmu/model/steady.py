@@ -129,11 +129,11 @@ def run(
     observe: called with the Simulation after every solver step (a wake recorder for an animation:
         flexswim.fmu.studies.animation.WakeRecorder).
 
-    A run that breaks down numerically (a non-finite flow solution, a coupling of flow and Newton's
-    law that does not converge) is run again once from its start with REFINE_FACTOR times the steps
-    per period (see BREAKDOWNS below). The result then carries the extra field ``refinement``, which
-    says so: the finer run's result (its ``spec`` has the finer step) unless that one breaks down too,
-    else the first run's, with both failures.
+    A run whose flow solution becomes non-finite is run again once from its start with REFINE_FACTOR
+    times the steps per period (BREAKDOWNS, below: a time-step instability of the slowest, lightest
+    swimmers). The result then carries the extra field ``refinement``, which says so: the finer run's
+    result (its ``spec`` has the finer step) unless that one breaks down too, else the first run's,
+    with both failures.
     """
     t_wall = time.perf_counter()
     if spec.numerics.method == "linear":
@@ -181,15 +181,15 @@ class _Monotone:
         self.progress(min(0.99, self.last + (1.0 - self.last) * fraction), self.label + message)
 
 
-# A run that breaks down numerically is run again once with REFINE_FACTOR times its steps per period.
-# Measured (skin-friction preset, default model, A* = 0.2, Sw = 10-100, U ~ 0.03 f L, M / (rho L^2) =
-# 0.0125): at T/40 three cases grew a step-to-step oscillation of the speed until the flow solution was
-# non-finite; at T/80 all three converge (St 6.509, 2.654, 3.091), within 0.03-0.4 % of T/160 where
-# that finishes. A coupling that does not converge is the other breakdown (A* = 0.025, Sw = 10-100:
-# the wake's vortices at the slow body); T/80 did not cure the one measured, so such a case is tried
-# once and reported with both failures.
+# A run whose flow solution becomes non-finite is run again once with REFINE_FACTOR times its steps per
+# period. Measured (skin-friction preset, default model, A* = 0.2, Sw = 10-100, U ~ 0.03 f L, M / (rho
+# L^2) = 0.0125): at T/40 three cases grew a step-to-step oscillation of the speed until the flow
+# solution was non-finite; at T/80 all three converge (St 6.509, 2.654, 3.091), within 0.03-0.4 % of
+# T/160 where that finishes. A coupling that does not converge (A* = 0.025, Sw = 10-100: the wake's
+# vortices at the slow body) is not repeated: at T/80 all three such cases of that preset failed again
+# (2026-12-24), after as long again.
 REFINE_FACTOR = 2
-BREAKDOWNS = ("non-finite", "did not converge")
+BREAKDOWNS = ("non-finite",)
 
 
 def _refined(spec: Spec, result: CaseResult) -> Spec | None:

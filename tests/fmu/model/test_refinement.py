@@ -1,5 +1,5 @@
-"""steady.run runs a case that breaks down numerically again once, at twice the steps per period, and
-says so in the result (the extra field ``refinement``); other failures are not repeated.
+"""steady.run runs a case whose flow solution became non-finite again once, at twice the steps per
+period, and says so in the result (the extra field ``refinement``); other failures are not repeated.
 
 The breakdown is a stand-in (Simulation.step raising SimulationFailed at the coarse step only), so that
 the runner's logic is tested without the slow laminar case that motivated it (steady.py's
@@ -58,22 +58,24 @@ def test_a_breakdown_is_run_again_at_twice_the_steps_and_the_result_says_so(monk
 
 
 def test_when_the_finer_run_fails_too_the_first_result_is_kept_with_both_failures(monkeypatch):
-    seen = breaking(
-        monkeypatch, (COARSE, 2 * COARSE), "the coupling of the flow and Newton's law did not converge"
-    )
+    seen = breaking(monkeypatch, (COARSE, 2 * COARSE), "non-finite flow solution at step 20")
     r = run(spec())
     assert seen == [COARSE, 2 * COARSE]
     assert r.converged is False and r.spec["numerics"]["steps_per_period"] == COARSE
-    assert r.failure == "the coupling of the flow and Newton's law did not converge"
+    assert r.failure == "non-finite flow solution at step 20"
     assert r.refinement == (
-        "the coupling of the flow and Newton's law did not converge; run again at steps_per_period = "
-        f"{2 * COARSE}, which failed too: the coupling of the flow and Newton's law did not converge"
+        f"non-finite flow solution at step 20; run again at steps_per_period = {2 * COARSE}, which "
+        "failed too: non-finite flow solution at step 20"
     )
 
 
-@pytest.mark.parametrize("kind", ["not steady", "interrupted", "bound"])
+@pytest.mark.parametrize("kind", ["coupling", "not steady", "interrupted", "bound"])
 def test_other_failures_and_the_finest_step_are_not_run_again(monkeypatch, kind):
-    if kind == "not steady":  # max_periods reached: not a breakdown
+    if kind == "coupling":  # measured not to be cured by a finer step (steady.py, REFINE_FACTOR)
+        seen = breaking(monkeypatch, (COARSE,), "the coupling of the flow and Newton's law did not converge")
+        r = run(spec())
+        assert r.failure == "the coupling of the flow and Newton's law did not converge"
+    elif kind == "not steady":  # max_periods reached: not a breakdown
         seen = breaking(monkeypatch, (), "")
         r = run(spec(max_periods=1))
         assert "not steady after 1 periods" in r.failure
