@@ -12,9 +12,9 @@ One case of the skin-friction preset with the paper's scheme (A* = 0.025, alpha 
 - half and twice the vortex core; twice the steps per period.
 
 The variants other than the numerics' own are experiments (monkeypatched here, not options of the
-model). For each: St, converged, periods, and the coefficient of variation of the last 40 period means
-of U (their standard deviation over their mean); for the first, the distance of the nearest free
-vortex (the three newest excepted) to a body node, in core radii.
+model). For each: St, converged, periods, the coefficient of variation of the last 40 period means of
+U (their standard deviation over their mean) and their lag-one autocorrelation; for the first, the
+distance of the nearest free vortex (the three newest excepted) to a body node, in core radii.
 """
 
 from __future__ import annotations
@@ -43,32 +43,29 @@ def case():
     )
 
 
-def wake_at_body(kernel):
-    """panel.VortexFlow._wake_at_body with the free wake felt through ``kernel(flow, px, py, x, y, g,
-    u, v)`` instead of the exact kernel."""
+def at_body(kernel):
+    """panel.add_induced_velocity with its exact-kernel calls (delta^2 = 0: the body feeling the free
+    wake in panel.VortexFlow._wake_at_body, its only such calls) made by ``kernel(px, py, x, y, g, u,
+    v)`` instead."""
 
-    def method(self, body, place):
-        x, y, N, w = body.x, body.y, body.panels, self.wake
-        px = np.concatenate((0.5 * (x[1:] + x[:-1]), x[:N]))
-        py = np.concatenate((0.5 * (y[1:] + y[:-1]), y[:N]))
-        uw, vw = np.zeros(px.shape[0]), np.zeros(px.shape[0])
-        w.add_frozen_velocity(px, py, uw, vw)
-        u_frozen, v_frozen = uw[N:].copy(), vw[N:].copy()
-        kernel(self, px, py, w.x[w.free], w.y[w.free], w.gamma[w.free], uw, vw)
-        return uw, vw, u_frozen, v_frozen
+    def dispatch(px, py, x, y, g, delta2, u, v):
+        if delta2 == 0.0:
+            kernel(px, py, x, y, g, u, v)
+        else:
+            EXACT(px, py, x, y, g, delta2, u, v)
 
-    return method
+    return dispatch
 
 
-def krasny(flow, px, py, x, y, g, u, v):
-    add_induced_velocity(px, py, x, y, g, flow.delta2, u, v)
+EXACT = add_induced_velocity
 
 
-def capped(radius_of):
-    def kernel(flow, px, py, x, y, g, u, v):
-        add_capped_velocity(px, py, x, y, g, radius_of(flow) ** 2, u, v)
+def krasny(delta2):
+    return lambda px, py, x, y, g, u, v: EXACT(px, py, x, y, g, delta2, u, v)
 
-    return kernel
+
+def capped(radius):
+    return lambda px, py, x, y, g, u, v: add_capped_velocity(px, py, x, y, g, radius**2, u, v)
 
 
 def run(spec, distances: list | None = None) -> dict:
@@ -86,30 +83,32 @@ def run(spec, distances: list | None = None) -> dict:
     r = steady.run(spec, keep_simulation=True, observe=observe if distances is not None else None)
     U = r.simulation.record("U")
     means = np.array([U[1 + i * n : 1 + (i + 1) * n].mean() for i in range((U.size - 1) // n)])[-40:]
-    return {"St": round(r.St, 4), "converged": r.converged, "periods": r.periods,
-            "cv": f"{means.std(ddof=1) / abs(means.mean()):.2%}"}  # fmt: skip
+    lag1 = float(np.corrcoef(means[:-1], means[1:])[0, 1])
+    cv = means.std(ddof=1) / abs(means.mean())
+    return {"St": round(r.St, 4), "converged": r.converged, "periods": r.periods, "cv": f"{cv:.2%}",
+            "lag-one autocorrelation": round(lag1, 2)}  # fmt: skip
 
 
 def main() -> None:
     spec = case()
-    exact = panel.VortexFlow._wake_at_body
     distances: list[float] = []
     h = spec.body.length / spec.numerics.panels
+    core = spec.numerics.vortex_core * spec.body.length
     variants = [
         ("the preset's numerics (exact kernel at the body)", None, {}),
-        ("the free wake felt at the body through its Krasny core", krasny, {}),
-        ("a Rankine cap of h/4 at the body", capped(lambda flow: 0.25 * h), {}),
-        ("a Rankine cap of the core radius at the body", capped(lambda flow: np.sqrt(flow.delta2)), {}),
+        ("the free wake felt at the body through its Krasny core", krasny(core**2), {}),
+        ("a Rankine cap of h/4 at the body", capped(0.25 * h), {}),
+        ("a Rankine cap of the core radius at the body", capped(core), {}),
         ("half the vortex core", None, {"vortex_core": 0.01}),
         ("twice the vortex core", None, {"vortex_core": 0.04}),
         ("twice the steps per period", None, {"steps_per_period": 80}),
     ]
     for label, kernel, numerics in variants:
-        panel.VortexFlow._wake_at_body = exact if kernel is None else wake_at_body(kernel)
+        panel.add_induced_velocity = EXACT if kernel is None else at_body(kernel)
         one = merge_spec([(None, spec)], {"numerics": numerics})[0][1] if numerics else spec
         row = run(one, distances if not distances and kernel is None and not numerics else None)
         print(json.dumps({"variant": label, **row}), flush=True)
-    panel.VortexFlow._wake_at_body = exact
+    panel.add_induced_velocity = EXACT
     d = np.array(distances[-40 * spec.numerics.steps_per_period :])
     nearest = {
         "median": round(float(np.median(d)), 3),
