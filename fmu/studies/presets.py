@@ -2,8 +2,8 @@
 study.
 
 Presets: ``vortex-drag`` (no parasitic drag, A* in [0.01, 0.3], Sw in [1e2, 1e8] through the
-viscosity), ``pressure-drag`` (C_P in [0.001, 0.1], alpha = 0, M = 100 kg/m, L = 1 m, f = 1 Hz, wake cutoff 5 L:
-see PRESSURE_DRAG_WAKE_CUTOFF),
+viscosity), ``pressure-drag`` (C_P in [0.001, 0.1], alpha = 0, M = 100 kg/m, L = 1 m, f = 1 Hz,
+wake cutoff 5 L: see PRESSURE_DRAG_WAKE_CUTOFF),
 ``skin-friction`` (C_P = 0, alpha in {1, 2, 4, 8, 16}, A* in {0.025, 0.2}, Sw in [1e1, 1e4] through the
 frequency, M = 0.08 kg/m, L = 0.08 m, tolerance 5e-3, wake cutoff 2.5 L: see
 SKIN_FRICTION_WAKE_CUTOFF) and ``paper`` (all three). ``quick`` shrinks each
