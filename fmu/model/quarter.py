@@ -261,12 +261,7 @@ class QuarterFlow:
         rule exact for quadratics through vortex, collocation point and edge, h (3 w_v + 9 w_c) / 16
         (the edge's weight is 0). The Kutta-Joukowski load -rho V_k Gamma_k acts at vortex k, the
         junction load at the edge. Zero at the start (nothing solved with a history)."""
-        loads = self._loads(sol)
-        if loads is None:
-            return 0.0
-        stations, gamma, tangential, load, force = loads
-        ref = np.asarray(velocity, dtype=float)
-        return float(power_kernel(stations, ref, gamma, tangential, load, force, self.rho, self.h))
+        return self._on_loads(power_kernel, sol, velocity)
 
     def pressure_moment(self, sol: FlowSolution, point: np.ndarray) -> float:
         """Moment of the pressure loads about ``point`` (x, y), N m/m, counter-clockwise positive (nose-up
@@ -275,12 +270,17 @@ class QuarterFlow:
         exactly (a uniform load's moment over a stretch from r_a to r_b is Delta p (|r_b - point|^2 -
         |r_a - point|^2) / 2, whatever the stretch's shape), the Kutta-Joukowski load at vortex k, the
         junction load at the edge. Zero at the start (nothing solved with a history)."""
+        return self._on_loads(moment_kernel, sol, point)
+
+    def _on_loads(self, kernel, sol: FlowSolution, ref: np.ndarray) -> float:
+        """``kernel`` (quarter_kernels' power or moment) of the solution's loads (:meth:`_loads`) and
+        ``ref`` (the reference velocity, or the moment's point); 0 at the start (no loads)."""
         loads = self._loads(sol)
         if loads is None:
             return 0.0
         stations, gamma, tangential, load, force = loads
-        p = np.asarray(point, dtype=float)
-        return float(moment_kernel(stations, p, gamma, tangential, load, force, self.rho, self.h))
+        ref = np.asarray(ref, dtype=float)
+        return float(kernel(stations, ref, gamma, tangential, load, force, self.rho, self.h))
 
     def _loads(
         self, sol: FlowSolution
