@@ -71,6 +71,20 @@ def print_table(result: dict) -> None:
             text = _plain(v)
             unit = TABLE_UNITS[k] if v is not None else ""
             print(f"{k:28s} {text}{f' [{unit}]' if unit else ''}")
+    if result.get("extrapolation"):
+        print(f"{'extrapolation':28s} {_extrapolation_line(result['extrapolation'])}")
+
+
+def _extrapolation_line(e: dict) -> str:
+    """The Richardson route's note (steady.run's extra field ``extrapolation``) in words."""
+    coarse, fine = e["panels"]
+    if not e.get("extrapolated"):
+        return f"none (Richardson from {coarse} and {fine} elements: a run did not converge)"
+    st = ", ".join(_plain(x) for x in e["St"])
+    return (
+        f"Richardson from {coarse} and {fine} elements (St {st}): correction to St "
+        f"{e['St_correction']:+.3g}, estimated error {e['error_estimate']:.2g} of St"
+    )
 
 
 def _plain(v: Any) -> str:

@@ -16,6 +16,7 @@ from typing import Any
 
 from flexswim.fmu.model.schema import (
     MAX_A_STAR,
+    MAX_PANELS,
     MAX_SLOPE,
     Body,
     Drag,
@@ -63,7 +64,10 @@ def _describe(field: FieldInfo) -> str:
 
 def _joint_limit(field: FieldInfo) -> str:
     """The limits of a field that depend on others (checked on the whole spec), in its help: the
-    wave's amplitude, bounded by A* <= MAX_A_STAR and by the inextensible spine's slope."""
+    wave's amplitude, bounded by A* <= MAX_A_STAR and by the inextensible spine's slope, and the
+    panels, halved by the Richardson route (whose finer lattice has twice as many)."""
+    if field is Numerics.model_fields["panels"]:
+        return f"; at most {MAX_PANELS // 2} with --extrapolation richardson"
     if field is not WaveGait.model_fields["amplitude"]:
         return ""
     L, eps = Body.model_fields["length"].default, WaveGait.model_fields["epsilon"].default

@@ -232,8 +232,11 @@ class TowedMotion(_Model):
 Motion = Annotated[Annotated[FreeMotion, Tag("free")] | Annotated[TowedMotion, Tag("towed")], _tag("free")]
 
 
+MAX_PANELS = 400  # numerics.panels (also the Richardson route's finer lattice)
+
+
 class Numerics(_Model):
-    panels: int = Field(20, ge=4, le=400, description="number of doublet panels on the spine")
+    panels: int = Field(20, ge=4, le=MAX_PANELS, description="number of doublet panels on the spine")
     steps_per_period: int = Field(
         40, ge=8, le=2000, description="time steps per beat period (dt = T / steps_per_period)"
     )
@@ -280,6 +283,16 @@ class Numerics(_Model):
         "does); the quarter lattice sheds into its own wake lattice",
     )
 
+    extrapolation: Literal["none", "richardson"] = Field(
+        "none",
+        description="none: the result of the lattice of numerics.panels elements; richardson: the case is "
+        "run to steady state at panels and at 2 x panels elements (the same time step) and each period mean "
+        "is extrapolated to N -> inf as 2 X(2N) - X(N), the body lattice's error being first order in 1/N "
+        "for a free swimmer at large amplitude; about twice the cost, panels at most 200; the result's "
+        "extra field 'extrapolation' holds both lattices' St and the size of the correction "
+        "(docs/MODEL.md, The body lattice)",
+    )
+
     @model_validator(mode="after")
     def _shedding_of_the_lattice(self) -> Numerics:
         if self.lattice == "quarter" and self.shedding == "point":
@@ -287,6 +300,18 @@ class Numerics(_Model):
                 "numerics.shedding = 'point' is the node lattice's (the paper's scheme: numerics.lattice = "
                 "'node'); the quarter lattice sheds into its own wake lattice (leave shedding at 'segment')"
             )
+        if self.extrapolation == "richardson":
+            if self.method != "panel":
+                raise ValueError(
+                    "numerics.extrapolation = 'richardson' extrapolates the panel method in its lattice; "
+                    "with numerics.method = 'linear' leave it at 'none'"
+                )
+            if 2 * self.panels > MAX_PANELS:
+                raise ValueError(
+                    f"numerics.panels must be at most {MAX_PANELS // 2} with numerics.extrapolation "
+                    f"= 'richardson' (its finer lattice has 2 x panels elements, at most {MAX_PANELS}); "
+                    f"got {self.panels}"
+                )
         return self
 
     @field_validator("panels", "steps_per_period", "max_periods", mode="before")

@@ -134,6 +134,9 @@ def run(
     swimmers). The result then carries the extra field ``refinement``, which says so: the finer run's
     result (its ``spec`` has the finer step) unless that one breaks down too, else the first run's,
     with both failures.
+
+    ``numerics.extrapolation = "richardson"`` runs the case at ``panels`` and at 2 x ``panels``
+    elements and extrapolates its means to N -> inf (:mod:`.richardson`).
     """
     t_wall = time.perf_counter()
     if spec.numerics.method == "linear":
@@ -144,6 +147,13 @@ def run(
         return result
     if spec.motion.type == "free" and not initial_speed and _beats_not(spec):
         result = _at_rest(spec)
+        result.wall_time = time.perf_counter() - t_wall
+        return result
+    if spec.numerics.extrapolation == "richardson":
+        from .richardson import extrapolated
+
+        plain = dict(accelerate=accelerate, initial_speed=initial_speed, stop=stop)
+        result = extrapolated(spec, run, progress, keep_simulation=keep_simulation, observe=observe, **plain)
         result.wall_time = time.perf_counter() - t_wall
         return result
     if accelerate and initial_speed is None and spec.motion.type == "free":

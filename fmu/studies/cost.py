@@ -6,7 +6,8 @@ wake needs to reach ``numerics.wake_cutoff`` (progress.wake_periods, with linear
 free swimmer; ``max_periods`` where that is unknown, as for a tethered swimmer, or beyond it), and
 each step costs the lattice's solve (panels^2) plus the free wake's direct Biot-Savart sum over the
 vortices shed so far (about one per step): steps * panels^2 + steps^3 / 3 for ``steps`` = periods *
-steps_per_period. The linear method costs nothing by this measure.
+steps_per_period, summed over the lattices at panels and 2 x panels for the Richardson route
+(``numerics.extrapolation``). The linear method costs nothing by this measure.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ def estimated_cost(spec: Spec) -> float:
         wake = wake_periods(spec)
         periods = num.max_periods if wake is None else min(max(wake, MIN_PERIODS), num.max_periods)
     steps = periods * num.steps_per_period
-    return steps * num.panels**2 + steps**3 / 3.0
+    lattices = (num.panels, 2 * num.panels) if num.extrapolation == "richardson" else (num.panels,)
+    return sum(steps * n**2 + steps**3 / 3.0 for n in lattices)
 
 
 def longest_first(specs: dict[str, Spec]) -> list[str]:

@@ -22,6 +22,7 @@ from flexswim.clients.cli import build_parser, main, spec_options
 from flexswim.fmu.model.schema import (
     MAX_A_STAR,
     MAX_HEAVE_OVER_CHORD,
+    MAX_PANELS,
     MAX_SLOPE,
     Body,
     Drag,
@@ -245,12 +246,18 @@ valid_docs = st.fixed_dictionaries(
 
 def relative_violation(doc: dict) -> str | None:
     """The documented two-field bounds (A*, spine slope, heave/chord) of Spec._relative_bounds, and
-    Numerics' one rule between two fields: point shedding is the node lattice's."""
+    Numerics' rules between its fields: point shedding is the node lattice's, and the Richardson
+    route extrapolates the panel method, at most MAX_PANELS / 2 panels."""
     default = Spec()  # for the fields the document leaves out
     numerics = doc.get("numerics", {})
     lattice = numerics.get("lattice", default.numerics.lattice)
     if numerics.get("shedding", default.numerics.shedding) == "point" and lattice == "quarter":
         return "shedding"
+    if numerics.get("extrapolation", "none") == "richardson":
+        if numerics.get("method", default.numerics.method) != "panel":
+            return "extrapolation"
+        if 2 * numerics.get("panels", default.numerics.panels) > MAX_PANELS:
+            return "extrapolation"
     L = doc.get("body", {}).get("length", default.body.length)
     gait = doc.get("gait", {})
     if gait.get("type", "wave") == "wave":
@@ -296,6 +303,10 @@ def test_values_inside_the_field_bounds_are_accepted_unless_a_relative_bound_rej
     if expected == "shedding":
         assert [e["loc"] for e in answer.errors()] == [("numerics",)], answer.errors()
         assert "numerics.shedding" in msg and "numerics.lattice" in msg, msg
+        return
+    if expected == "extrapolation":
+        assert [e["loc"] for e in answer.errors()] == [("numerics",)], answer.errors()
+        assert "numerics.extrapolation = 'richardson'" in msg, msg
         return
     assert all(e["loc"] == () for e in answer.errors()), answer.errors()
     assert "amplitude" in msg or "heave" in msg, msg

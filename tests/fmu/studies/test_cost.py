@@ -19,6 +19,12 @@ def test_the_estimate_ranks_the_slow_swimmers_first():
     linear = Spec.model_validate({"numerics": {"method": "linear"}})
     assert cost.estimated_cost(slow) > cost.estimated_cost(fine) > cost.estimated_cost(fast) > 0
     assert cost.estimated_cost(linear) == 0.0
+    # The Richardson route runs the case at panels and at 2 x panels: the sum of the two.
+    route = Spec.model_validate(
+        {"gait": {"amplitude": 0.2}, "numerics": {"panels": 40, "extrapolation": "richardson"}}
+    )
+    at_40 = Spec.model_validate({"gait": {"amplitude": 0.2}, "numerics": {"panels": 40}})
+    assert cost.estimated_cost(route) == cost.estimated_cost(at_40) + cost.estimated_cost(fine)
 
 
 def test_a_sweeps_cases_are_dispatched_longest_first(tmp_path, monkeypatch):
