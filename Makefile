@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/run.py --out docs/BENCHMARKS.md
 	$(BIN)/python bench/fmu_steps.py --update docs/BENCHMARKS.md
 	$(BIN)/python bench/lattice_study.py --update docs/BENCHMARKS.md
+	$(BIN)/python bench/richardson_study.py --update docs/BENCHMARKS.md
 	$(BIN)/python bench/fastmath_cost.py --update docs/BENCHMARKS.md
 	$(BIN)/python bench/fast_wake.py --update docs/BENCHMARKS.md
 

@@ -99,12 +99,12 @@ NOISY = " (n)"  # marks a St that is the mean of a stationary but noisy run (see
 
 
 def free(
-    n: int, lattice: dict, a_star: float, cp: float = 0.0, spp: int | None = None
+    n: int, lattice: dict, a_star: float, cp: float = 0.0, spp: int | None = None, tolerance: float = 1e-5
 ) -> tuple[float, float, str]:
-    """(St, wall s, mark) of the free swimmer (tolerance 1e-5). A run judged stationary but noisy
-    at that tolerance gives the mean of its last 20 periods, marked NOISY; any other failure stops
-    the study."""
-    num = {"panels": n, "steps_per_period": spp or 2 * n, "tolerance": 1e-5, **lattice}
+    """(St, wall s, mark) of the free swimmer (dt = T / spp, default T / (2N)). A run judged
+    stationary but noisy at that tolerance gives the mean of its last 20 periods, marked NOISY; any
+    other failure stops the study."""
+    num = {"panels": n, "steps_per_period": spp or 2 * n, "tolerance": tolerance, **lattice}
     spec = Spec.model_validate({"gait": {"amplitude": a_star}, "drag": {"cp": cp}, "numerics": num})
     r = run(spec)
     noisy = not r.converged and r.St is not None and "stationary but noisy" in (r.failure or "")
