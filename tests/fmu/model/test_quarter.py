@@ -165,14 +165,23 @@ def test_a_finite_amplitude_sets_a_floor_to_the_towed_error():
 
 @pytest.mark.slow
 def test_free_swimmer_small_amplitude_is_linear_theory_p():
-    """Free swimmer without drag at A* = 0.01, default mass, T/40: St/A* at 20 (the default) and 40
-    elements is within 0.2 % of linear theory's p = sigma*/(2 pi) (measured +0.022 % and +0.018 %;
-    80 elements +0.016 %: what is left is the finite amplitude's O(A*^2) and the time step, not the
-    lattice). The node lattice: -0.52 % and -0.25 % (first order)."""
+    """Free swimmer without drag at A* = 0.01, default mass, T/40 at every N (the lattice alone),
+    tolerance 1e-6 (the judge's floor here: at 1e-7 the residual stalls near 1.5e-6 for 500
+    periods): St/A* at 20 (the default) and 40 elements is within 0.2 % of linear theory's p =
+    sigma*/(2 pi), and converges in N at second order. Measured (AMD EPYC, 2026-12-24): St/A* =
+    1.0079683, 1.0080289, 1.0080424 at 20, 40, 80 elements (160: 1.0080469), order 2.17 (then
+    1.58, the last difference 5e-6 near the judge's floor), +0.022 % to +0.030 % from p: the
+    finite amplitude's O(A*^2), not the lattice. The node lattice: -0.52 % and -0.25 % (first order)."""
     a = 0.01
     p = p_limit(Spec.model_validate({}))
-    for panels in (20, 40):
-        spec = {"gait": {"amplitude": a}, "numerics": {"panels": panels, "tolerance": 1e-5}}
+    st = []
+    for panels in (20, 40, 80):
+        spec = {"gait": {"amplitude": a}, "numerics": {"panels": panels, "tolerance": 1e-6}}
         r = run(Spec.model_validate(spec))
         assert r.converged, r.failure
-        assert r.St is not None and abs(r.St / a / p - 1) < 0.002, (panels, r.St / a, p)
+        assert r.St is not None
+        st.append(r.St / a)
+    for x in st[:2]:
+        assert abs(x / p - 1) < 0.002, (st, p)
+    order = math.log2(abs((st[0] - st[1]) / (st[1] - st[2])))
+    assert order >= 1.8, (st, order)
