@@ -5,13 +5,14 @@ scheduler away) is marked lost: the watchdog hands it over again once the schedu
 
 The costliest cases go first, as in the local sweep runner (fmu/studies/cost.py), so that one slow
 case of a sweep does not finish it alone with every other worker idle: the calls of a batch are
-ordered by each case's estimated cost, costliest first, and handed over at a Dask priority that
-follows the cost, so that the scheduler also runs them before the cheaper tasks of earlier batches
-that are still waiting. Client.map gives all its tasks one priority, so the costs are grouped into
-levels, one per factor of two (:func:`cost_level`; the linear method's cost is 0, level 0, as is a
-case whose cost cannot be estimated) and each level is one Client.map, the costliest first: a batch
-whose cases are all of one level (single-case jobs of one kind of spec, as the service's throughput
-relies on) is still one Client.map."""
+ordered by each case's estimated cost level (one per factor of two), the costliest first and the
+order of arrival within a level, and handed over at a Dask priority that follows the cost, so that
+the scheduler also runs them before the cheaper tasks of earlier batches that are still waiting.
+Client.map gives all its tasks one priority, so the costs are grouped into levels, one per factor of
+two (:func:`cost_level`; the linear method's cost is 0, level 0, as is a case whose cost cannot be
+estimated) and each level is one Client.map, the costliest first: a batch whose cases are all of one
+level (single-case jobs of one kind of spec, as the service's throughput relies on) is still one
+Client.map."""
 
 from __future__ import annotations
 
@@ -109,11 +110,15 @@ class Dispatcher:
             ]
         if not calls:
             return
-        # Costliest first (a sort is stable: ties keep the job and case order); a job's cases, read
-        # without the lock, do not change.
-        costed = sorted(((case_cost(call[1].cases[call[2]]), call) for call in calls), key=lambda c: -c[0])
+        # The costliest level first; within a level the job and case order (a sort is stable): the
+        # estimate is a relative measure, and costs within a factor of two are not told apart (two
+        # jobs of 20 and 60 periods that the estimate puts 0.5 % apart keep their order of arrival).
+        # A job's cases, read without the lock, do not change.
+        levels = sorted(
+            ((cost_level(case_cost(call[1].cases[call[2]])), call) for call in calls), key=lambda c: -c[0]
+        )
         stamp = time.time_ns()
-        for level, group in itertools.groupby(costed, key=lambda c: cost_level(c[0])):
+        for level, group in itertools.groupby(levels, key=lambda c: c[0]):
             if not self._submit([call for _, call in group], level, stamp):
                 self.mark_lost(batch)
                 return

@@ -30,8 +30,8 @@ St's. Measured, the extrapolated St's error was 7 and 24 times below it at C_P =
 pre-asymptotic case above); a bound would need a third lattice. ``periods`` counts both runs'
 periods, ``wall_time`` both runs. A run that is not converged, or has no forward speed, leaves nothing
 to extrapolate: the result is then that run's, with the requested spec and its ``failure`` saying at
-which lattice. With ``keep_simulation`` the result keeps the finer run's
-Simulation (figures and time series show the 2N lattice); ``observe`` watches the finer run only.
+which lattice. With ``keep_simulation`` the result keeps the finer run's Simulation (figures and time
+series show the 2N lattice); ``observe`` watches the finer run only.
 """
 
 from __future__ import annotations

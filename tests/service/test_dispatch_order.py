@@ -77,8 +77,9 @@ def test_a_sweeps_cases_are_handed_over_costliest_first_at_priorities_that_follo
     disp, told = make_dispatcher(client, {"s": sweep(amplitudes)})
     disp.dispatch([("s", disp.state.jobs["s"])])
     handed = client.handed()
-    assert [a for _, _, a, _ in handed] == [0.2, 0.15, 0.12, 0.1, 0.05]  # costliest first
-    assert [i for _, i, _, _ in handed] == [1, 3, 4, 2, 0]  # each case is its own
+    # The costliest level first, the sweep's order within a level (0.1 before 0.12, both level 5).
+    assert [a for _, _, a, _ in handed] == [0.2, 0.15, 0.1, 0.12, 0.05]
+    assert [i for _, i, _, _ in handed] == [1, 3, 2, 4, 0]  # each case is its own
     priorities = [p for *_, p in handed]
     assert priorities == sorted(priorities, reverse=True)
     assert priorities == [cost_level(COST[a]) for _, _, a, _ in handed] == [12, 12, 5, 5, 1]
@@ -94,8 +95,8 @@ def test_the_cases_of_a_batch_are_ordered_across_its_jobs(stand_in_cost):
     assert [(j, a) for j, _, a, _ in client.handed()] == [
         ("b", 0.2),
         ("c", 0.15),
+        ("a", 0.1),  # level 5, as c's 0.12: the batch's job order within a level
         ("c", 0.12),
-        ("a", 0.1),
         ("a", 0.05),
     ]
     assert [p for _, p in client.maps] == [12, 5, 1]
@@ -157,7 +158,7 @@ def test_a_scheduler_lost_between_levels_leaves_the_rest_lost(stand_in_cost):
     client.fail_after = None  # back: the watchdog's resubmission hands over only the lost cases
     state.lost.clear()
     disp.dispatch([("s", state)])
-    assert [([a for _, _, a in calls], p) for calls, p in client.maps[1:]] == [([0.12, 0.1], 5), ([0.05], 1)]
+    assert [([a for _, _, a in calls], p) for calls, p in client.maps[1:]] == [([0.1, 0.12], 5), ([0.05], 1)]
     assert_every_future_recorded(disp, client, told)
 
 
