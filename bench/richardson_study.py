@@ -13,6 +13,8 @@ first-order error it removes.
   the zero-thrust speed of A* = 0.2), A* = 0.05, 0.1, 0.2, T/40, 14 periods, N = 20 .. 160: each
   load X fitted as X_inf + a / N + b / N^2 on the three finest lattices; a / X_inf is the relative
   first-order coefficient (the relative error at N elements is about a / (N X_inf)).
+- The same on a rigid flat plate heaving at k = 1, h0/c = 0.0025 (the linear limit), 0.05 and 0.2:
+  no curvature, only the amplitude of the motion.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from flexswim.fmu.model.simulation import Simulation
 from flexswim.fmu.model.steady import first_harmonic, run
 from lattice_study import LATTICES, NOISY, _order, free
 from mdsection import cpu_model, git_commit, section_main
+from support.physics import harmonic, plate_spec, run_periods  # tests/ on the path: lattice_study
 
 HEADING = "## Richardson extrapolation in N (bench/richardson_study.py)"
 FREE_N = (10, 20, 40, 80, 160)
@@ -144,6 +147,32 @@ def _towed_section() -> list[str]:
     return out
 
 
+def plate_lift(heave: float, n: int) -> float:
+    """Lift amplitude (N/m) of a towed flat plate heaving at k = 1 (chord 1 m, U = 1 m/s), the
+    default time step T/40, vortex core and wake cutoff, 8 periods."""
+    spec = plate_spec(1.0, heave=heave, panels=n, spp=40, vortex_core=0.02, wake_cutoff=10.0)
+    return abs(harmonic(run_periods(spec, 8), "lateral_force"))
+
+
+def _plate_section() -> list[str]:
+    out = [
+        "",
+        "Heaving flat plate (rigid, no curvature), k = 1, T/40, 8 periods, vortex core 0.02 c: the lift "
+        "amplitude at N elements, and the orders of successive differences (and of the extrapolations "
+        "2 L(2N) - L(N)).",
+        "",
+        "| h0 / c | N = 20 | N = 40 | N = 80 | N = 160 | N = 320 | orders | orders, extrapolated |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for heave, ns in ((0.0025, (20, 40, 80, 160)), (0.05, (20, 40, 80, 160)), (0.2, (20, 40, 80, 160, 320))):
+        lift = [plate_lift(heave, n) for n in ns]
+        r = [2 * b - a for a, b in zip(lift[:-1], lift[1:], strict=True)]
+        cells = [f"{x:.5g}" for x in lift] + [""] * (5 - len(ns))
+        out.append(f"| {heave:g} | " + " | ".join(cells) + f" | {_orders(lift)} | {_orders(r)} |")
+        print(out[-1], flush=True)
+    return out
+
+
 def make() -> list[str]:
     t0 = time.perf_counter()
     lines = [
@@ -156,6 +185,7 @@ def make() -> list[str]:
     lines += _free_section()
     lines += _cost_section()
     lines += _towed_section()
+    lines += _plate_section()
     lines += ["", f"Study: {time.perf_counter() - t0:.0f} s.", ""]
     return lines
 
