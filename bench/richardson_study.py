@@ -167,7 +167,7 @@ def _plate_section() -> list[str]:
     for heave, ns in ((0.0025, (20, 40, 80, 160)), (0.05, (20, 40, 80, 160)), (0.2, (20, 40, 80, 160, 320))):
         lift = [plate_lift(heave, n) for n in ns]
         r = [2 * b - a for a, b in zip(lift[:-1], lift[1:], strict=True)]
-        cells = [f"{x:.5g}" for x in lift] + [""] * (5 - len(ns))
+        cells = [f"{x:.7g}" for x in lift] + [""] * (5 - len(ns))
         out.append(f"| {heave:g} | " + " | ".join(cells) + f" | {_orders(lift)} | {_orders(r)} |")
         print(out[-1], flush=True)
     return out
