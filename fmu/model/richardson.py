@@ -3,23 +3,28 @@
 The quarter lattice converges at second order in 1/N in the linear limit (the heaving plate, the
 towed wave at small amplitude), but at large amplitude every force it gives carries an error of
 first order: a towed wave swimmer at A* = 0.2 has its lateral force, moment, power and thrust
-converge at order 0.9-1.1 from 20 to 160 elements, and a free swimmer's St with them (docs/MODEL.md,
-"The body lattice", has the measurements and what is known of the cause). An error c h + O(h^2),
-h = L / N, is removed to second order by running the case at N and at 2N elements and taking
+converge at order 0.9-1.1 from 20 to 160 elements, and a free swimmer's St with them; a rigid flat
+plate heaving at h0/c = 0.2 too (order 0.92), so it comes with the large motion, not with the body's
+curvature (docs/MODEL.md, "The body lattice", has the measurements and what is known of the cause).
+An error c h + O(h^2), h = L / N, is removed to second order by running the case at N and at 2N
+elements and taking
 
     X = 2 X(2N) - X(N)
 
-for each period mean X (U, thrust, drag, power, the lateral-speed amplitude; a towed run's
-lateral-force amplitude and moment harmonic). St, Re, Sw and the coefficients follow from those
-means as for any run (:meth:`.results.CaseResult.build`). Both runs use the spec's own time step
-(at T/40 the default lattice's St is within 1e-6 of T/80: docs/BENCHMARKS.md). Measured on the free
-swimmer at A* = 0.2 (docs/BENCHMARKS.md, "Richardson extrapolation in N"): the plain lattice's St
-converges at order 0.8-0.9 (C_P = 0), the extrapolated St at order 2.4-2.8; with 20 and 40 elements
-it is 0.008 % from the finest extrapolation at C_P = 0 (the 20-element lattice: 0.12 %), 0.05 % at
-C_P = 0.01 (0.08 %), where 20 elements are not yet in the asymptotic range, and 0.006 % from 40 and
-80 elements there. The period means carry what the steady-state judge leaves of the approach (up to
-about numerics.tolerance): ask a tolerance below the accuracy wanted (1e-5 or less, against the
-default 1e-3).
+for each period mean X (U, thrust, drag, power, the lateral-speed amplitude; a towed run's lateral-force
+amplitude and moment harmonic). St, Re, Sw and the coefficients follow from those means as for
+any run (:meth:`.results.CaseResult.build`). Where the error is not of the form c h + O(h^2) the
+route removes less: on that plate (order 0.92 from 40 to 320 elements) the extrapolations from 20
+and 40 up to 160 and 320 elements span 0.013 % of the lift, where the lattice's own values span
+0.34 %, but they converge at no clean order. Both runs use the spec's own time step (at T/40 the default
+lattice's St is within 1e-6 of T/80: docs/BENCHMARKS.md). Measured on the free swimmer at A* = 0.2
+(docs/BENCHMARKS.md, "Richardson extrapolation in N"): the plain lattice's St converges at order
+0.8-0.9 (C_P = 0), the extrapolated St at order 2.4-2.8; with 20 and 40 elements it is 0.008 % from
+the finest extrapolation at C_P = 0 (the 20-element lattice: 0.12 %), 0.05 % at C_P = 0.01 (0.08 %),
+where 20 elements are not yet in the asymptotic range, and 0.006 % from 40 and 80 elements there.
+The period means carry what the steady-state judge leaves of the approach (up to about
+numerics.tolerance): ask a tolerance below the accuracy wanted (1e-5 or less, against the default
+1e-3).
 
 The result is that of the requested spec (``panels`` N, ``extrapolation`` "richardson"), with the
 extra field ``extrapolation``: both lattices' St and U, the extrapolated St's correction to the finer
