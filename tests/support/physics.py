@@ -11,6 +11,12 @@ from flexswim.fmu.model.simulation import Simulation
 RHO = 1000.0
 
 
+def observed_order(f1: float, f2: float, f3: float) -> float:
+    """The order of convergence of three values at successively halved steps (h, h/2, h/4): log2 of
+    the ratio of their successive differences."""
+    return math.log2(abs((f1 - f2) / (f2 - f3)))
+
+
 def plate_spec(k, heave=0.01, pitch=0.0, phase=90.0, pivot=0.25, panels=40, spp=80, **numerics):
     """A towed flat plate (chord 1 m, U = 1 m/s) oscillating at reduced frequency k = omega b / U."""
     f = k / math.pi

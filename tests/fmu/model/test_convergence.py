@@ -11,12 +11,10 @@ m/s, the wake rolled up and frozen); between two x86 machines the towed thrust a
 seen to differ in its 4th digit (1e-4). Every bound below is at least 3x the larger of these.
 """
 
-import math
-
 import pytest
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.simulation import Simulation
-from support.physics import freeze_case, harmonic, last_period, plate_spec, run_periods
+from support.physics import freeze_case, harmonic, last_period, observed_order, plate_spec, run_periods
 
 
 def towed_thrust(
@@ -38,10 +36,6 @@ def towed_thrust(
     sim.advance(periods * spec.period)
     thrust = sim.record("thrust")
     return float(thrust[-2 * steps_per_period :].mean())
-
-
-def observed_order(f1, f2, f3):
-    return math.log2(abs((f1 - f2) / (f2 - f3)))
 
 
 def test_plate_lift_converges_at_second_order_in_dt():

@@ -19,7 +19,15 @@ from flexswim.fmu.model.linear import linear_result, p_limit
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.steady import first_harmonic, run
 from flexswim.fmu.model.theory import garrick_heave_thrust_coefficient, theodorsen_lift
-from support.physics import RHO, assert_kelvin_every_step, harmonic, last_period, plate_spec, run_periods
+from support.physics import (
+    RHO,
+    assert_kelvin_every_step,
+    harmonic,
+    last_period,
+    observed_order,
+    plate_spec,
+    run_periods,
+)
 
 H0 = 0.0025  # heave amplitude (m) of the unit-chord plate: h0/b = 0.005, the linear limit
 
@@ -183,5 +191,5 @@ def test_free_swimmer_small_amplitude_is_linear_theory_p():
         st.append(r.St / a)
     for x in st[:2]:
         assert abs(x / p - 1) < 0.002, (st, p)
-    order = math.log2(abs((st[0] - st[1]) / (st[1] - st[2])))
+    order = observed_order(*st)
     assert order >= 1.8, (st, order)

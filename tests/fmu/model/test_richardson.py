@@ -9,6 +9,7 @@ exactly that extrapolation of two plain runs, and what it says when one of them 
 
 from __future__ import annotations
 
+import cmath
 import json
 import math
 
@@ -17,6 +18,7 @@ import pytest
 from flexswim.fmu.model.schema import Spec
 from flexswim.fmu.model.steady import run
 from pydantic import ValidationError
+from support.physics import observed_order
 
 N = 8
 
@@ -66,10 +68,7 @@ def test_a_towed_route_extrapolates_the_lateral_force_and_the_moment_harmonic():
         assert getattr(r, key) == pytest.approx(2 * getattr(fine, key) - getattr(coarse, key), rel=1e-12)
 
     def moment(x):
-        return x.moment_coefficient_amplitude * complex(
-            math.cos(math.radians(x.moment_coefficient_phase)),
-            math.sin(math.radians(x.moment_coefficient_phase)),
-        )
+        return cmath.rect(x.moment_coefficient_amplitude, math.radians(x.moment_coefficient_phase))
 
     m = 2 * moment(fine) - moment(coarse)
     assert moment(r) == pytest.approx(m, rel=1e-10)
@@ -111,8 +110,8 @@ def test_the_schema_bounds_the_route():
 
 
 def _order(values: list[float]) -> list[float]:
-    d = [a - b for a, b in zip(values[:-1], values[1:], strict=True)]
-    return [math.log2(abs(a / b)) for a, b in zip(d[:-1], d[1:], strict=True)]
+    """The observed orders of each three successive values."""
+    return [observed_order(*values[i : i + 3]) for i in range(len(values) - 2)]
 
 
 def test_the_extrapolated_st_of_a_large_amplitude_free_swimmer_converges_at_second_order():
