@@ -4,15 +4,13 @@ calls as it can (one scheduler update for many tasks). A case that cannot be han
 scheduler away) is marked lost: the watchdog hands it over again once the scheduler is back.
 
 The costliest cases go first, as in the local sweep runner (fmu/studies/cost.py), so that one slow
-case of a sweep does not finish it alone with every other worker idle: the calls of a batch are
-ordered by each case's estimated cost level (one per factor of two), the costliest first and the
-order of arrival within a level, and handed over at a Dask priority that follows the cost, so that
-the scheduler also runs them before the cheaper tasks of earlier batches that are still waiting.
-Client.map gives all its tasks one priority, so the costs are grouped into levels, one per factor of
-two (:func:`cost_level`; the linear method's cost is 0, level 0, as is a case whose cost cannot be
-estimated) and each level is one Client.map, the costliest first: a batch whose cases are all of one
-level (single-case jobs of one kind of spec, as the service's throughput relies on) is still one
-Client.map."""
+case of a sweep does not finish it alone with every other worker idle. Each case's estimated cost
+gives it a level, one per factor of two (:func:`cost_level`; 0 for the linear method and for a case
+whose cost cannot be estimated). A batch's calls go the costliest level first and in their order of
+arrival within a level, each level in one Client.map at that level as its Dask priority, so that the
+scheduler also runs them before the cheaper tasks of earlier batches that still wait. A batch whose
+cases are all of one level (single-case jobs of one kind of spec, as the service's throughput relies
+on) is still one Client.map."""
 
 from __future__ import annotations
 
