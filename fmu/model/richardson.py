@@ -46,6 +46,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from .gaits import gait_from_spec
 from .results import CaseResult
 from .schema import Spec
 
@@ -140,9 +141,10 @@ def _combined(spec: Spec, coarse: CaseResult, fine: CaseResult) -> CaseResult:
     def x(a: Any, b: Any) -> Any:  # a at N, b at 2N
         return None if a is None or b is None else 2 * b - a
 
-    assert fine.St is not None and fine.U is not None and fine.A_star is not None
-    amplitude = fine.A_star * spec.body.length
-    frequency = fine.St * fine.U / amplitude
+    # The beat frequency and tail excursion both runs had (a steady run keeps its inputs), as
+    # steady.summarise takes them: St, Re and Sw then follow from the means alone.
+    amplitude = gait_from_spec(spec).tail_excursion()
+    frequency = spec.gait.frequency
     means: dict[str, Any] = {
         k: x(getattr(coarse, k), getattr(fine, k)) for k in ("U", "thrust", "drag", "power")
     }
@@ -169,7 +171,7 @@ def _combined(spec: Spec, coarse: CaseResult, fine: CaseResult) -> CaseResult:
         **means,
         **extras,
     )
-    assert result.St is not None
+    assert result.St is not None and fine.St is not None  # both lattices converged, U > 0
     n = spec.numerics.panels
     note = {
         "method": "richardson",
