@@ -5,4 +5,4 @@ Everything in this package imports its siblings relatively and nothing outside i
 carry this folder alone and load it under a private name.
 """
 
-__version__ = "0.3.1"
+__version__ = "0.3.2"

@@ -21,9 +21,17 @@ of run().
 Accelerated start (``accelerate=True``, the default for free swimmers). The approach to steady
 speed is slow because of the body's axial inertia (a thin body has no axial added mass). The run
 therefore starts at the steady speed small-amplitude linear theory predicts (:mod:`.linear`; from
-rest where it predicts none), with the axial inertia lowered to FAST_MASS rho L^2 (when the mass
-is larger), runs until nearly steady (judged against FAST_TOLERANCE x tolerance), then restores it
-and runs to steady state, from the wake and speed it has reached. The lateral inertia keeps the
+rest where it predicts none), with the axial inertia lowered to FAST_MASS rho L^2, runs until nearly
+steady (judged against FAST_TOLERANCE x tolerance), then restores it and runs to steady state, from
+the wake and speed it has reached. The inertia is lowered only where that lowers it at least
+FAST_GAIN-fold (M >= FAST_GAIN x FAST_MASS rho L^2); a lighter body starts at the predicted speed
+with its true inertia. The approach's time scales with the inertia, while a fast start costs a phase
+of its own, judged before the true one begins: for a body only a little heavier than FAST_MASS the
+first phase saves less than it costs. Measured (2026-12-24, the skin-friction preset's 20 cases at
+A* = 0.025, M / (rho L^2) = 0.0125, default model): 145 s of case time with a fast start, 46 s
+without. Those slow swimmers' wake never reaches its cutoff, so the fast phase can end only by the
+judge's stationary window (2 x NOISE_WINDOW periods) and the true one needs as many again, while the
+direct wake sum grows with the square of the periods run. The lateral inertia keeps the
 true mass throughout: the lateral recoil, and with it the steady speed, depends on
 M / (m_added + M). A cold start (``accelerate=False``: from rest, true inertia) gives the same St
 within 0.5 % (tests/fmu/model/test_steady.py).
@@ -48,6 +56,7 @@ if TYPE_CHECKING:  # the panel solver (numba) is imported by run(), not for a li
 
 FAST_MASS = 0.01  # M / (rho L^2) of the accelerated first phase
 FAST_TOLERANCE = 10.0  # the first phase stops at this multiple of the tolerance
+FAST_GAIN = 2.0  # a fast start only where it lowers the axial inertia at least this many times
 
 Progress = Callable[[float, str], None]
 
@@ -129,11 +138,11 @@ def run(
     observe: called with the Simulation after every solver step (a wake recorder for an animation:
         flexswim.fmu.studies.animation.WakeRecorder).
 
-    A run whose flow solution becomes non-finite is run again once from its start with REFINE_FACTOR
-    times the steps per period (BREAKDOWNS, below: a time-step instability of the slowest, lightest
-    swimmers). The result then carries the extra field ``refinement``, which says so: the finer run's
-    result (its ``spec`` has the finer step) unless that one breaks down too, else the first run's,
-    with both failures.
+    A run whose flow solution becomes non-finite, or whose coupling does not converge, is run again
+    once from its start with REFINE_FACTOR times the steps per period (BREAKDOWNS, below: a time-step
+    instability of the slowest, lightest swimmers). The result then carries the extra field
+    ``refinement``, which says so: the finer run's result (its ``spec`` has the finer step) unless that
+    one breaks down too, else the first run's, with both failures.
 
     ``numerics.extrapolation = "richardson"`` runs the case at ``panels`` and at 2 x ``panels``
     elements and extrapolates its means to N -> inf (:mod:`.richardson`).
@@ -191,15 +200,18 @@ class _Monotone:
         self.progress(min(0.99, self.last + (1.0 - self.last) * fraction), self.label + message)
 
 
-# A run whose flow solution becomes non-finite is run again once with REFINE_FACTOR times its steps per
-# period. Measured (skin-friction preset, default model, A* = 0.2, Sw = 10-100, U ~ 0.03 f L, M / (rho
-# L^2) = 0.0125): at T/40 three cases grew a step-to-step oscillation of the speed until the flow
-# solution was non-finite; at T/80 all three converge (St 6.509, 2.654, 3.091), within 0.03-0.4 % of
-# T/160 where that finishes. A coupling that does not converge (A* = 0.025, Sw = 10-100: the wake's
-# vortices at the slow body) is not repeated: at T/80 all three such cases of that preset failed again
-# (2026-12-24), after as long again.
+# A run whose flow solution becomes non-finite, or whose coupling of the flow and Newton's law does not
+# converge, is run again once with REFINE_FACTOR times its steps per period. Measured (skin-friction
+# preset, default model, A* = 0.2, Sw = 10-100, U ~ 0.03 f L, M / (rho L^2) = 0.0125): at T/40 three
+# cases grew a step-to-step oscillation of the speed until the flow solution was non-finite; at T/80
+# all three converge (St 6.509, 2.654, 3.091), within 0.03-0.4 % of T/160 where that finishes. Since
+# 0.3.2 (no fast start for such light bodies: FAST_GAIN) the same instability shows as a coupling
+# that does not converge (A* = 0.2, alpha = 16, Sw = 10: after 15 periods at T/40; converged at
+# T/80, St 6.564). A coupling failure at A* = 0.025 (the wake's vortices at the slow body) fails
+# again at T/80 (three cases of that preset, 2026-12-24), but no longer costs much (3 s): it is
+# repeated as well.
 REFINE_FACTOR = 2
-BREAKDOWNS = ("non-finite",)
+BREAKDOWNS = ("non-finite", "coupling of the flow and Newton's law did not converge")
 
 
 def _refined(spec: Spec, result: CaseResult) -> Spec | None:
@@ -270,7 +282,7 @@ class _Approach:
         self.sim, self.progress, self.stop, self.observe = sim, progress, stop, observe
         self.interrupted = False
         self.tolerance = spec.numerics.tolerance
-        self.fast = accelerate and not sim.towed and spec.body.mass > fast_mass
+        self.fast = accelerate and not sim.towed and spec.body.mass >= FAST_GAIN * fast_mass
         if self.fast:
             sim.mass = np.array([fast_mass, spec.body.mass])
         self.judge = SteadyJudge(FAST_TOLERANCE * self.tolerance if self.fast else self.tolerance)
@@ -312,7 +324,10 @@ class _Approach:
             self.judge = SteadyJudge(self.tolerance)
         q = sim.record("thrust") if sim.towed else sim.record("U")
         k = self.periods
-        self.judge.add_period(q[1 + k * n : 1 + (k + 1) * n], settled=sim.frozen_vortices > 0)
+        # The fast start only brings the speed near its limit (FAST_TOLERANCE): it need not wait for the
+        # wake's cutoff, which the true-mass phase waits for before it judges (module docstring).
+        settled = self.fast or sim.frozen_vortices > 0
+        self.judge.add_period(q[1 + k * n : 1 + (k + 1) * n], settled=settled)
         self.periods += 1
         self._report()
         self.verdict = v = self.judge.verdict()

@@ -1,5 +1,6 @@
-"""steady.run runs a case whose flow solution became non-finite again once, at twice the steps per
-period, and says so in the result (the extra field ``refinement``); other failures are not repeated.
+"""steady.run runs a case whose flow solution became non-finite, or whose coupling of the flow and
+Newton's law did not converge, again once, at twice the steps per period, and says so in the result
+(the extra field ``refinement``); other failures are not repeated.
 
 The breakdown is a stand-in (Simulation.step raising SimulationFailed at the coarse step only), so that
 the runner's logic is tested without the slow laminar case that motivated it (steady.py's
@@ -37,16 +38,21 @@ def breaking(monkeypatch, at_steps: tuple[int, ...], message: str) -> list[int]:
     return seen
 
 
-def test_a_breakdown_is_run_again_at_twice_the_steps_and_the_result_says_so(monkeypatch):
-    seen = breaking(monkeypatch, (COARSE,), "non-finite flow solution at t = 1 s (step 20)")
+BREAKDOWNS = {
+    "non-finite": "non-finite flow solution at t = 1 s (step 20)",
+    "coupling": "the coupling of the flow and Newton's law did not converge at t = 1 s (velocity change",
+}
+
+
+@pytest.mark.parametrize("kind", BREAKDOWNS)
+def test_a_breakdown_is_run_again_at_twice_the_steps_and_the_result_says_so(monkeypatch, kind):
+    seen = breaking(monkeypatch, (COARSE,), BREAKDOWNS[kind])
     told: list[tuple[float, str]] = []
     r = run(spec(), progress=lambda f, m: told.append((f, m)))
     assert seen == [COARSE, 2 * COARSE]
-    assert r.failure is None or "non-finite" not in r.failure  # the finer run's own verdict
+    assert r.failure is None or BREAKDOWNS[kind] not in r.failure  # the finer run's own verdict
     assert r.spec["numerics"]["steps_per_period"] == 2 * COARSE
-    assert r.refinement == (
-        f"non-finite flow solution at t = 1 s (step 20); run again at steps_per_period = {2 * COARSE}"
-    )
+    assert r.refinement == f"{BREAKDOWNS[kind]}; run again at steps_per_period = {2 * COARSE}"
     assert r.model_dump()["refinement"] == r.refinement  # in the result's document
     fractions = [f for f, _ in told]
     assert fractions == sorted(fractions) and max(fractions) <= 0.99
@@ -69,13 +75,9 @@ def test_when_the_finer_run_fails_too_the_first_result_is_kept_with_both_failure
     )
 
 
-@pytest.mark.parametrize("kind", ["coupling", "not steady", "interrupted", "bound"])
+@pytest.mark.parametrize("kind", ["not steady", "interrupted", "bound"])
 def test_other_failures_and_the_finest_step_are_not_run_again(monkeypatch, kind):
-    if kind == "coupling":  # measured not to be cured by a finer step (steady.py, REFINE_FACTOR)
-        seen = breaking(monkeypatch, (COARSE,), "the coupling of the flow and Newton's law did not converge")
-        r = run(spec())
-        assert r.failure == "the coupling of the flow and Newton's law did not converge"
-    elif kind == "not steady":  # max_periods reached: not a breakdown
+    if kind == "not steady":  # max_periods reached: not a breakdown
         seen = breaking(monkeypatch, (), "")
         r = run(spec(max_periods=1))
         assert "not steady after 1 periods" in r.failure

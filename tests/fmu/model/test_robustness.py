@@ -27,8 +27,8 @@ Sw = 2 pi f A L / nu with A the tail amplitude, set through the viscosity):
 - towed at A* 0.3: C_P 0.1 at 1 m/s, 1000 m/s (the speed bound) and 0 m/s (at Sw 1e1, alpha 16).
 
 Coarse numerics (10 panels, 20 steps per period, at most MAX_PERIODS periods) keep each case to a
-few seconds at most. The outcome observed for each case (coarse numerics) is noted beside it: it is
-documentation, not asserted, since either outcome passes.
+few seconds at most. The outcome observed for each case (coarse numerics, model 0.3.2, an AMD EPYC
+without AVX-512) is noted beside it: it is documentation, not asserted, since either outcome passes.
 
 Finally two or three of the specs go through :func:`sweep.run_case`, the JSON-in, result-out
 entry point a sweep's Dask worker calls (the service's ``run_case_task`` wraps the same
@@ -67,24 +67,24 @@ A_EDGE = 0.999 * MAX_SLOPE / slope_per_amplitude()  # 0.31229 m: just inside the
 
 # (id, spec sections other than numerics). Observed outcomes: converged or the failure, periods, St.
 CASES = [
-    # converged, 14 periods, St 0.311
+    # converged, 19 periods, St 0.427
     ("a_star_0.3", {"gait": {"amplitude": 0.3}}),
-    # converged, 13 periods, St 0.337
+    # converged, 20 periods, St 0.476
     ("a_star_slope_edge", {"gait": {"amplitude": A_EDGE}}),
-    # converged, 12 periods, St 0.357
+    # converged, 29 periods, St 0.438
     ("cp_0.1", {"drag": {"cp": 0.1}}),
-    # converged, 14 periods, St 0.235 (Sw 1.26e6)
+    # converged, 19 periods, St 0.298 (Sw 1.26e6)
     ("alpha_16", {"drag": {"alpha": 16.0}}),
-    # converged, 23 periods, St 0.921 (Re 1.7)
+    # converged, 45 periods, St 1.232
     ("sw_1e1", {"drag": {"alpha": 1.0}, "fluid": {"viscosity": nu_for(1e1)}}),
-    # unconverged, 60 periods: "stationary but noisy: the mean of the last 20 periods, 0.03983, has a
-    # standard error of 1.24% > tolerance 0.001 (no significant drift)"; St 5.02 (Re 0.32)
+    # unconverged, 39 periods: the coupling did not converge (velocity change nan); run again at T/40,
+    # which failed too (non-finite flow solution); St None
     ("sw_1e1_alpha_16", {"drag": {"alpha": 16.0}, "fluid": {"viscosity": nu_for(1e1)}}),
-    # converged, 15 periods, St 0.176
+    # converged, 16 periods, St 0.225
     ("sw_1e8", {"drag": {"alpha": 1.0}, "fluid": {"viscosity": nu_for(1e8)}}),
-    # converged, 8 periods, St 0.198
+    # converged, 16 periods, St 0.219
     ("mass_ratio_0.01", {"body": {"mass": 10.0}}),
-    # converged, 22 periods, St 6.58 (U 0.046 m/s, Re 0.24)
+    # unconverged, 34 periods: the coupling did not converge; run again at T/40, which failed too; St 4.67
     (
         "a0.3_m0.01_alpha16_sw1e1",
         {
@@ -94,8 +94,9 @@ CASES = [
             "fluid": {"viscosity": nu_for(1e1, 0.3)},
         },
     ),
-    # unconverged, 40 periods: "stationary but noisy: ... 0.04499, has a standard error of 0.95% >
-    # tolerance 0.001 (no significant drift)"; St 6.67
+    # unconverged, 45 periods: "stationary but noisy: ... 0.03633, has a standard error of 0.21% >
+    # tolerance 0.001 (no significant drift; ... within the tolerance after about 87 periods, beyond
+    # the bound of 60)"; St 8.26
     (
         "a0.3_m0.01_cp0.1_alpha16_sw1e1",
         {
@@ -105,7 +106,7 @@ CASES = [
             "fluid": {"viscosity": nu_for(1e1, 0.3)},
         },
     ),
-    # converged, 8 periods, St 0.511
+    # converged, 25 periods, St 0.587
     (
         "a0.3_m0.01_cp0.1_sw1e8",
         {
@@ -115,15 +116,15 @@ CASES = [
             "fluid": {"viscosity": nu_for(1e8, 0.3)},
         },
     ),
-    # converged, 22 periods, St 0.3 (= f A / U by construction)
+    # converged, 17 periods, St 0.3 (= f A / U by construction)
     ("towed_a0.3_cp0.1", {"gait": {"amplitude": 0.3}, "drag": {"cp": 0.1}, "motion": {"type": "towed"}}),
     # converged, 5 periods, St 3e-4 (thrust coefficient -0.14: reduced frequency ~ 0)
     (
         "towed_speed_1000",
         {"gait": {"amplitude": 0.3}, "drag": {"cp": 0.1}, "motion": {"type": "towed", "speed": 1000.0}},
     ),
-    # unconverged, 40 periods: "stationary but noisy: the mean of the last 20 periods, 164.7, has a
-    # standard error of 5.25% > tolerance 0.001 (no significant drift)"; St None (U = 0)
+    # unconverged, 40 periods: "stationary but noisy: the mean thrust [N/m] over the last 20 periods,
+    # 24.43, has a standard error of 10.57% > tolerance 0.001 (...)"; St None (U = 0)
     (
         "towed_speed_0_alpha16_sw1e1",
         {
@@ -188,16 +189,25 @@ def test_the_amplitude_cases_are_inside_the_slope_limit():
 @pytest.mark.parametrize("sections", [c[1] for c in CASES], ids=[c[0] for c in CASES])
 def test_extreme_spec_converges_or_fails_with_a_reason(sections):
     spec = spec_of(sections)
-    calls: list[float] = []
+    told: list[tuple[float, str]] = []
     with guard(GUARD_S):
-        result = run(spec, progress=lambda fraction, message: calls.append(fraction))
+        result = run(spec, progress=lambda fraction, message: told.append((fraction, message)))
     check_result(result, spec)
     # Sw and A* as intended (Sw through the viscosity, A the tail amplitude).
     A = spec.gait.amplitude
     assert result.A_star == pytest.approx(A)
     assert result.Sw == pytest.approx(2 * math.pi * A / spec.fluid.viscosity)
-    # The worker's time limit and cancellation act in the progress callback: once per period.
-    assert len(calls) == result.periods
+    # The worker's time limit and cancellation act in the progress callback: once per period, of the
+    # first run and of its repetition at a finer step after a breakdown (steady.run), whose messages
+    # say so; the result is the repetition's unless that broke down too.
+    calls = [fraction for fraction, _ in told]
+    again = [m for _, m in told if m.startswith("again at steps_per_period")]
+    if not hasattr(result, "refinement"):
+        assert not again and len(calls) == result.periods
+    elif result.spec["numerics"]["steps_per_period"] > spec.numerics.steps_per_period:
+        assert len(again) == result.periods
+    else:  # both broke down: the first run's result
+        assert "failed too" in result.refinement and len(calls) - len(again) == result.periods
     assert all(math.isfinite(c) and 0.0 <= c < 1.0 for c in calls)
     assert calls == sorted(calls)
 
