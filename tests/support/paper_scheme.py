@@ -1,9 +1,12 @@
 """The paper's scheme (docs/paper-scheme.json: the node lattice with point shedding, 20 panels, T/40)
 on a few cases of the quick paper preset: the recorded numbers of tests/fmu/studies/test_paper_scheme.py.
 
-Recorded before the quarter lattice became the default (model 0.2.0, commit in the file), so the
-test shows that the paper's scheme kept its numbers through that change. Record again only for a
-change meant to move them:
+First recorded before the quarter lattice became the default (model 0.2.0), so that the test showed
+the paper's scheme kept its numbers through that change; recorded again at model 0.3.2 (commit in the
+file), whose fast start no longer waits for the wake's cutoff: at the quick preset's tolerance of
+1e-2 that moved St by -0.01 to +1.37 % (A* = 0.02, where the approach is slowest; its limit, at
+tolerance 1e-5 after 167 periods, is 0.019119: 2.4 % below the old record and 3.8 % below the new,
+both quick). Record again only for a change meant to move them:
 
     .venv/bin/python tests/support/paper_scheme.py --record
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -63,7 +67,11 @@ def main() -> None:
         commit = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
         )
-        RECORD.write_text(json.dumps({"recorded_at": commit.stdout.strip(), **doc}, indent=1) + "\n")
+        sys.path.insert(0, str(ROOT / "tests"))  # run as a script: support/ is not a package on the path
+        from support.reference import machine
+
+        head = {"recorded_at": commit.stdout.strip(), "machine": machine()}
+        RECORD.write_text(json.dumps({**head, **doc}, indent=1) + "\n")
         print(f"wrote {RECORD}")
     print(json.dumps(doc, indent=1))
 

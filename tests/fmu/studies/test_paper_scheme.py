@@ -1,6 +1,7 @@
 """The paper's scheme (docs/paper-scheme.json) keeps its numbers: St, U and the fit of p on six cases of
-the quick paper preset equal those recorded before the quarter lattice became the default
-(tests/support/paper_scheme_cases.json), within 1e-9 on the machine type they were recorded on. On
+the quick paper preset equal those recorded (tests/support/paper_scheme_cases.json: first before the
+quarter lattice became the default, again at model 0.3.2, whose start changed: tests/support/
+paper_scheme.py says by how much), within 1e-9 on the machine type they were recorded on. On
 another CPU the free swimmer's coupling, converged to 1e-10 of the speed, turns a last-bit difference
 into up to ~1e-9 (tests/support/reference.py): the bound there is 1e-7."""
 
