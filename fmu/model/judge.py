@@ -35,8 +35,9 @@ that grows until its mean is known well enough or a bound is reached:
   wake-driven fluctuations).
 
 NOISE_MAX_WINDOW is a cost bound, chosen as such: a slow swimmer's wake never reaches its cutoff, so
-the direct wake sum makes a run's cost grow as the cube of its periods, and 3 x NOISE_WINDOW keeps
-the slowest preset case within about 20 s (docs/BENCHMARKS.md).
+the direct wake sum makes a run's cost grow as the cube of its periods. The paper preset's laminar
+cases take 2-3 s for 40 periods, so one that ran to the bound (80 periods) would take about 20 s,
+the preset's goal for its longest case (docs/BENCHMARKS.md, "The paper preset's wall time").
 """
 
 from __future__ import annotations

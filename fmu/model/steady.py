@@ -31,7 +31,10 @@ first phase saves less than it costs. Measured (2026-12-24, the skin-friction pr
 A* = 0.025, M / (rho L^2) = 0.0125, default model): 145 s of case time with a fast start, 46 s
 without. Those slow swimmers' wake never reaches its cutoff, so the fast phase can end only by the
 judge's stationary window (2 x NOISE_WINDOW periods) and the true one needs as many again, while the
-direct wake sum grows with the square of the periods run. The lateral inertia keeps the
+direct wake sum grows with the square of the periods run. The fast phase judges without waiting for
+the wake's cutoff (its periods all count as settled): it only brings the speed near its limit, and the
+true-mass phase waits for the cutoff before it judges (since 0.3.2; before, the slowest pressure-drag
+case spent 40 periods in it instead of 8). The lateral inertia keeps the
 true mass throughout: the lateral recoil, and with it the steady speed, depends on
 M / (m_added + M). A cold start (``accelerate=False``: from rest, true inertia) gives the same St
 within 0.5 % (tests/fmu/model/test_steady.py).
