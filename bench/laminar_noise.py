@@ -5,7 +5,7 @@ of the wake (docs/REPRODUCTION.md, "The cases that do not converge").
 
 One case of the skin-friction preset with the paper's scheme (A* = 0.025, alpha = 8, Sw = 1000: U ~
 0.03 f L, "stationary but noisy" as the preset ran it at model 0.3.1; at 0.3.2, without a fast start
-and with the growing window, it converges after 46 periods), run to steady state as the preset does, with:
+and with the growing window, it converges after 50 periods), run to steady state as the preset does, with:
 
 - the preset's numerics (the body feels the free wake with the exact point-vortex kernel);
 - the body feeling the free wake through the wake's own Krasny core (as the wake feels the body);
