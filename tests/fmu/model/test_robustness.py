@@ -94,8 +94,8 @@ CASES = [
             "fluid": {"viscosity": nu_for(1e1, 0.3)},
         },
     ),
-    # unconverged, 45 periods: "stationary but noisy: ... 0.03633, has a standard error of 0.21% >
-    # tolerance 0.001 (no significant drift; ... within the tolerance after about 87 periods, beyond
+    # unconverged, 45 periods: "stationary but noisy: ... 0.03633, has a standard error of 0.24% >
+    # tolerance 0.001 (no significant drift; ... within the tolerance after about 112 periods, beyond
     # the bound of 60)"; St 8.26
     (
         "a0.3_m0.01_cp0.1_alpha16_sw1e1",
