@@ -89,9 +89,7 @@ def extrapolated(
 
 def _lattice(spec: Spec, panels: int) -> Spec:
     """``spec`` at ``panels`` elements, not extrapolated."""
-    data = spec.model_dump(mode="json")
-    data["numerics"].update(panels=panels, extrapolation="none")
-    return Spec.model_validate(data)
+    return spec.with_numerics(panels=panels, extrapolation="none")
 
 
 def _share(progress: Progress | None, lo: float, hi: float, label: str) -> Progress | None:

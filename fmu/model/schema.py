@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -395,6 +395,13 @@ class Spec(_Model):
                 data["drag"][name] = value
             else:
                 data["gait"][amplitude_field if name == "amplitude" else name] = value
+        return Spec.model_validate(data)
+
+    def with_numerics(self, **fields: Any) -> Spec:
+        """This spec with ``numerics`` fields replaced, validated on the whole spec (pydantic
+        ValidationError, a ValueError, naming the field and its range)."""
+        data = self.model_dump(mode="json")
+        data["numerics"].update(fields)
         return Spec.model_validate(data)
 
     def canonical_json(self) -> str:

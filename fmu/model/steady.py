@@ -222,10 +222,8 @@ def _refined(spec: Spec, result: CaseResult) -> Spec | None:
     interruption, another kind of failure, or no finer step allowed (the schema's bound)."""
     if not _breakdown(result):
         return None
-    data = spec.model_dump(mode="json")
-    data["numerics"]["steps_per_period"] = REFINE_FACTOR * spec.numerics.steps_per_period
     try:
-        return Spec.model_validate(data)
+        return spec.with_numerics(steps_per_period=REFINE_FACTOR * spec.numerics.steps_per_period)
     except ValueError:  # past the schema's bound on steps_per_period
         return None
 
